@@ -1,0 +1,270 @@
+"""Explicit-state backend: breadth-first search over the reachable states, in numpy.
+
+Every reachable state is visited with every input value the invariants read, so
+a SAFE verdict is a complete proof, and because the search goes layer by layer
+the first violation found is at the least depth: counterexamples are shortest.
+Ties at that depth go to the smallest state (then input) in mixed-radix order,
+so the answer is deterministic.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from typing import Any, Optional
+
+import numpy as np
+
+from voxcegar.core.backend import Backend
+from voxcegar.core.hookspecs import hookimpl
+from voxcegar.core.model import BoolType, EnumType, Expr, IntType, Model, evaluate, free_names
+from voxcegar.core.result import CheckResult, ProgressFn, Proof, Trace, Verdict
+
+# elements evaluated at once: bounds memory of the broadcast (states x inputs) arrays
+_CHUNK = 1 << 20
+
+
+def _domain(t: Any) -> np.ndarray:
+    if isinstance(t, IntType):
+        return np.arange(t.lo, t.hi + 1, dtype=np.int64)
+    if isinstance(t, BoolType):
+        return np.array([0, 1], dtype=np.int64)
+    assert isinstance(t, EnumType)
+    return np.arange(len(t.values), dtype=np.int64)
+
+
+def _support(model: Model, exprs: list[Expr]) -> set[str]:
+    """State variables and inputs that ``exprs`` read, through defines."""
+    seen: set[str] = set()
+    out: set[str] = set()
+    stack = [n for e in exprs for n in free_names(e)]
+    while stack:
+        n = stack.pop()
+        if n in seen:
+            continue
+        seen.add(n)
+        if n in model.defines:
+            stack.extend(free_names(model.defines[n]))
+        else:
+            out.add(n)
+    return out
+
+
+class _InputGrid:
+    """The Cartesian product of the given inputs' domains, as flat columns."""
+
+    def __init__(self, model: Model, names: list[str]) -> None:
+        self.names = names
+        doms = [_domain(model.inputs[n]) for n in names]
+        if names:
+            mesh = np.meshgrid(*doms, indexing="ij")
+            self.cols = {n: m.ravel() for n, m in zip(names, mesh)}
+            self.size = int(mesh[0].size)
+        else:
+            self.cols, self.size = {}, 1
+
+
+class ExplicitBackend(Backend):
+    name = "explicit"
+    description = "breadth-first explicit-state search in numpy (complete, shortest counterexamples)"
+    capabilities = frozenset({"proof", "shortest", "inputs", "choice"})
+    preferred_encoding = "table"
+    options = {
+        "state_limit": (int, 5_000_000, "stop with UNKNOWN after this many reachable states"),
+        "input_limit": (int, 5_000_000, "refuse models whose inputs have more combined values"),
+    }
+
+    def check(self, model: Model, *, timeout: Optional[float] = None,
+              progress: Optional[ProgressFn] = None) -> CheckResult:
+        t0 = time.perf_counter()
+        model.validate()
+        svars = list(model.state)
+        doms = [_domain(model.state[v]) for v in svars]
+        lo = np.array([int(d[0]) for d in doms], dtype=np.int64)
+        radix = np.array([len(d) for d in doms], dtype=np.int64)
+        stride = np.ones(len(svars), dtype=np.int64)
+        for i in range(len(svars) - 2, -1, -1):
+            stride[i] = stride[i + 1] * radix[i + 1]
+        total = int(np.prod(radix.astype(object)))
+
+        def encode(cols: dict[str, np.ndarray]) -> np.ndarray:
+            key = np.zeros(len(next(iter(cols.values()))), dtype=np.int64)
+            for i, v in enumerate(svars):
+                key += (cols[v] - lo[i]) * stride[i]
+            return key
+
+        def decode(keys: np.ndarray) -> dict[str, np.ndarray]:
+            return {v: (keys // stride[i]) % radix[i] + lo[i] for i, v in enumerate(svars)}
+
+        next_inputs = sorted(_support(model, [e for o in model.next.values() for e in o]) & set(model.inputs))
+        inv_inputs = sorted(_support(model, list(model.invariants.values())) & set(model.inputs))
+        for names in (next_inputs, inv_inputs):
+            n = int(np.prod([model.inputs[x].size() for x in names] or [1]))
+            if n > self.opts["input_limit"]:
+                return self._unknown(f"inputs {', '.join(names)} have {n} combined values, over input_limit", t0, 0)
+        nxt_grid = _InputGrid(model, next_inputs)
+        inv_grid = _InputGrid(model, inv_inputs)
+
+        # initial states: every combination of the init options
+        init_vals = [sorted({int(evaluate(o, {}, model)) for o in model.init[v]}) for v in svars]
+        init_keys = np.unique(encode({v: np.array(c, dtype=np.int64) for v, c in
+                                      zip(svars, zip(*itertools.product(*init_vals)))}))
+
+        use_bitmap = total <= (1 << 28)
+        visited_bits = np.zeros(total, dtype=bool) if use_bitmap else None
+        visited_set: set[int] = set()
+        parent: dict[int, tuple[int, int]] = {}  # key -> (parent key, next-input index)
+        layers: list[np.ndarray] = []
+        frontier = init_keys
+        if use_bitmap:
+            visited_bits[frontier] = True
+        else:
+            visited_set.update(int(k) for k in frontier)
+        explored = int(frontier.size)
+        pending: list[np.ndarray] = []
+        pending_n = 0
+        depth = 0
+
+        def flush() -> Optional[tuple[int, int, int]]:
+            nonlocal pending, pending_n
+            if not pending:
+                return None
+            base_depth = depth - len(pending) + 1
+            for j, layer in enumerate(pending):
+                hit = self._violations(model, layer, decode, inv_grid)
+                if hit is not None:
+                    pending, pending_n = [], 0
+                    return (base_depth + j, hit[0], hit[1])
+            pending, pending_n = [], 0
+            return None
+
+        while True:
+            layers.append(frontier)
+            pending.append(frontier)
+            pending_n += int(frontier.size) * inv_grid.size
+            found = None
+            if pending_n >= _CHUNK:
+                found = flush()
+            if found is None and frontier.size:
+                succ, succ_parent, succ_inp = self._successors(model, frontier, decode, encode, nxt_grid)
+                if use_bitmap:
+                    new = ~visited_bits[succ]
+                else:
+                    new = np.array([int(k) not in visited_set for k in succ], dtype=bool)
+                succ, succ_parent, succ_inp = succ[new], succ_parent[new], succ_inp[new]
+                succ, first = np.unique(succ, return_index=True)
+                succ_parent, succ_inp = succ_parent[first], succ_inp[first]
+                if use_bitmap:
+                    visited_bits[succ] = True
+                else:
+                    visited_set.update(int(k) for k in succ)
+                for k, p, i in zip(succ.tolist(), succ_parent.tolist(), succ_inp.tolist()):
+                    parent[k] = (p, i)
+                explored += int(succ.size)
+                frontier = succ
+            else:
+                frontier = np.zeros(0, dtype=np.int64)
+            if found is None and frontier.size == 0:
+                found = flush()
+                if found is None:
+                    return CheckResult(Verdict.SAFE, self.name, proof=Proof.COMPLETE,
+                                       seconds=time.perf_counter() - t0,
+                                       stats={"states": explored, "depth": depth})
+            if found is not None:
+                return self._trace(model, found, parent, decode, nxt_grid, inv_grid, explored, t0)
+            depth += 1
+            if explored > self.opts["state_limit"]:
+                return self._unknown(f"state limit {self.opts['state_limit']} reached at depth {depth}", t0, explored)
+            if timeout is not None and time.perf_counter() - t0 > timeout:
+                return self._unknown(f"timeout after {timeout:g} s at depth {depth}", t0, explored)
+            if progress is not None and depth % 32 == 0:
+                progress({"states": explored, "depth": depth})
+
+    # ------------------------------------------------------------ helpers
+
+    def _unknown(self, reason: str, t0: float, explored: int) -> CheckResult:
+        return CheckResult(Verdict.UNKNOWN, self.name, reason=reason,
+                           seconds=time.perf_counter() - t0, stats={"states": explored})
+
+    def _violations(self, model: Model, keys: np.ndarray, decode: Any,
+                    grid: _InputGrid) -> Optional[tuple[int, int]]:
+        """(state key, input index) of the first violation among ``keys``, or None."""
+        keys = np.sort(keys)
+        rows = max(1, _CHUNK // grid.size)
+        for s in range(0, keys.size, rows):
+            part = keys[s:s + rows]
+            env: dict[str, Any] = {v: c[:, None] for v, c in decode(part).items()}
+            env.update({n: c[None, :] for n, c in grid.cols.items()})
+            bad = np.zeros((part.size, grid.size), dtype=bool)
+            cache: dict[str, Any] = {}
+            for inv in model.invariants.values():
+                bad |= ~np.broadcast_to(evaluate(inv, env, model, cache), bad.shape)
+            if bad.any():
+                r, c = np.unravel_index(int(np.argmax(bad.ravel())), bad.shape)
+                return int(part[r]), int(c)
+        return None
+
+    def _successors(self, model: Model, keys: np.ndarray, decode: Any, encode: Any,
+                    grid: _InputGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All successor keys, with their parent key and next-input index."""
+        env: dict[str, Any] = {v: c[:, None] for v, c in decode(keys).items()}
+        env.update({n: c[None, :] for n, c in grid.cols.items()})
+        shape = (keys.size, grid.size)
+        cache: dict[str, Any] = {}
+        per_var = []
+        for v in model.state:
+            opts = [np.broadcast_to(evaluate(o, env, model, cache), shape).astype(np.int64)
+                    for o in model.next[v]]
+            per_var.append(opts)
+        succ, par, inp = [], [], []
+        pk = np.broadcast_to(keys[:, None], shape).ravel()
+        ik = np.broadcast_to(np.arange(grid.size)[None, :], shape).ravel()
+        for combo in itertools.product(*per_var):
+            cols = {v: c.ravel() for v, c in zip(model.state, combo)}
+            ok = np.ones(pk.size, dtype=bool)
+            for v, c in cols.items():
+                t = model.state[v]
+                lo, hi = (t.lo, t.hi) if isinstance(t, IntType) else (0, t.size() - 1)
+                ok &= (c >= lo) & (c <= hi)
+            if not ok.all():
+                bad = [v for v, c in cols.items() if not ((c >= _domain(model.state[v])[0]) &
+                                                         (c <= _domain(model.state[v])[-1])).all()]
+                raise ValueError(f"model {model.name}: next value of {bad[0]} leaves its range")
+            succ.append(encode(cols))
+            par.append(pk)
+            inp.append(ik)
+        return np.concatenate(succ), np.concatenate(par), np.concatenate(inp)
+
+    def _trace(self, model: Model, found: tuple[int, int, int], parent: dict[int, tuple[int, int]],
+               decode: Any, nxt_grid: _InputGrid, inv_grid: _InputGrid, explored: int,
+               t0: float) -> CheckResult:
+        depth, key, inv_idx = found
+        chain = [(key, None)]
+        while chain[-1][0] in parent:
+            p, i = parent[chain[-1][0]]
+            chain.append((p, i))
+        # chain[j] = (state, input index that led *into* the state after it); reverse it
+        chain.reverse()
+        states = [k for k, _ in chain]
+        via = [i for _, i in chain[1:]]
+        steps = []
+        for j, k in enumerate(states):
+            vals = {v: int(c[0]) for v, c in decode(np.array([k], dtype=np.int64)).items()}
+            inputs = {n: int(_domain(model.inputs[n])[0]) for n in model.inputs}
+            if j < len(via):
+                inputs.update({n: int(nxt_grid.cols[n][via[j]]) for n in nxt_grid.names})
+            else:
+                inputs.update({n: int(inv_grid.cols[n][inv_idx]) for n in inv_grid.names})
+            vals.update(inputs)
+            steps.append(vals)
+        env = {n: np.int64(v) for n, v in steps[-1].items()}
+        violated = next(n for n, e in model.invariants.items() if not bool(evaluate(e, env, model)))
+        assert len(steps) == depth + 1
+        return CheckResult(Verdict.UNSAFE, self.name, trace=Trace(steps, violated),
+                           seconds=time.perf_counter() - t0,
+                           stats={"states": explored, "depth": depth})
+
+
+@hookimpl
+def register_backends(register):
+    register(ExplicitBackend)

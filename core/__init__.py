@@ -1,0 +1,1 @@
+"""voxcegar core: grid, abstraction, motion, the model IR and the refinement loop."""

@@ -1,0 +1,21 @@
+"""pluggy markers and hook specifications; nothing else lives here."""
+
+from pluggy import HookimplMarker, HookspecMarker
+
+hookspec = HookspecMarker("voxcegar")
+hookimpl = HookimplMarker("voxcegar")
+
+
+@hookspec
+def register_backends(register):
+    """Offer model-checking backends: call ``register(BackendClass)`` for each."""
+
+
+@hookspec
+def register_refiners(register):
+    """Offer refinement strategies: call ``register(RefinerClass)`` for each."""
+
+
+@hookspec
+def register_encodings(register):
+    """Offer environment encodings: call ``register(EncodingClass)`` for each."""

@@ -1,0 +1,23 @@
+"""The shared corpus of models with known answers, against every registered backend."""
+
+import pytest
+
+from corpus import CORPUS
+from conftest import backend_names, require_backend
+from voxcegar.core.result import Verdict, replay
+
+
+@pytest.mark.parametrize("backend", backend_names())
+@pytest.mark.parametrize("name,build,verdict,length", CORPUS, ids=[c[0] for c in CORPUS])
+def test_corpus(backend, name, build, verdict, length):
+    cls = require_backend(backend)
+    model = build().validate()
+    res = cls().check(model, timeout=60)
+    assert res.verdict is verdict, res.reason
+    if verdict is Verdict.UNSAFE:
+        cut = replay(model, res.trace)
+        assert cut.length == res.trace.length, "the backend's trace violates earlier than it ends"
+        if "shortest" in cls.capabilities:
+            assert res.trace.length == length
+    else:
+        assert res.proof is not None
