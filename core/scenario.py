@@ -1,0 +1,424 @@
+"""Scenario files: a TOML description of an environment, a gripper sphere and its motion.
+
+The format is a fixed contract (see the project docs). Parsing is strict: every
+problem is a :class:`ScenarioError` whose message is one line naming the file,
+the dotted key and the offending value, so a user can fix the file without
+reading a traceback. Segment indices in keys are 0-based, like ``waypoints[0]``.
+
+Units: metres throughout; ``verify.timeout`` is in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# A successor must start where its predecessor ends, to this tolerance (metres).
+CONTINUITY_TOL = 1e-6
+
+VERIFY_DEFAULTS: dict[str, Any] = {
+    "base": 4, "max": None, "backend": "explicit", "refine": "single", "encoding": None, "timeout": None,
+}
+
+_TOP_KEYS = ("name", "environment", "robot", "motion", "behaviour", "verify")
+_ENV_KINDS = ("binvox", "npy", "boxes")
+# Keys each environment kind accepts; anything else is an error, not ignored,
+# because a stray `translate` next to a binvox would silently do nothing.
+_ENV_KEYS = {
+    "binvox": ("binvox",),
+    "npy": ("npy", "translate", "voxel_size"),
+    "boxes": ("boxes", "bounds", "resolution"),
+}
+_ALL_ENV_KEYS = ("binvox", "npy", "translate", "voxel_size", "boxes", "bounds", "resolution")
+
+_MISSING = object()  # "no value to show" in a ScenarioError (distinct from any TOML value)
+_REPR_MAX = 60
+
+
+def _short_repr(value: Any) -> str:
+    r = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    return r if len(r) <= _REPR_MAX else r[:_REPR_MAX - 3] + "..."
+
+
+def _one_line(s: str) -> str:
+    # Names may hold newlines; the message must still be a single line.
+    return s.replace("\r", "\\r").replace("\n", "\\n")
+
+
+class ScenarioError(ValueError):
+    """A scenario file (or a command-line override) is invalid.
+
+    file: how the source was named (the path as given, or "command line");
+    key: dotted key such as ``motion.segment[2].waypoints[0]``, or None for whole-file problems;
+    value: the offending value, if any; message: what is wrong.
+    """
+
+    def __init__(self, file: str, key: str | None, value: Any, message: str) -> None:
+        self.file = str(file)
+        self.key = key
+        self.value = value
+        self.message = message
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        parts = [self.file]
+        if self.key is not None:
+            parts.append(self.key if self.value is _MISSING else f"{self.key} = {_short_repr(self.value)}")
+        parts.append(self.message)
+        return _one_line(": ".join(parts))
+
+
+@dataclass
+class Segment:
+    """A named polyline the gripper centre follows."""
+
+    name: str
+    waypoints: np.ndarray  # (k, 3) float, world metres, k >= 2
+
+
+@dataclass
+class Environment:
+    """Where the obstacles come from; exactly one kind, the other fields None/empty."""
+
+    kind: str  # "binvox" | "npy" | "boxes"
+    path: Path | None = None  # absolute, existing file (binvox, npy)
+    translate: tuple | None = None  # npy: (3,) metres, minimum corner
+    voxel_size: float | None = None  # npy: metres per voxel edge
+    boxes: list[tuple[tuple, tuple]] = field(default_factory=list)  # boxes: (min, max) corners, metres
+    bounds_min: tuple | None = None  # boxes: minimum corner of the cube covered
+    bounds_size: float | None = None  # boxes: side of that cube, metres
+    resolution: int | None = None  # boxes: voxels per side, a power of two
+    box_names: list[str | None] = field(default_factory=list)  # boxes: parallel to `boxes`
+
+
+@dataclass
+class Scenario:
+    """A validated scenario file. ``next`` has an entry for every segment ([] = the run ends)."""
+
+    path: Path
+    name: str
+    environment: Environment
+    radius: float
+    step: float
+    segments: list[Segment]
+    start: str
+    next: dict[str, list[str]]
+    verify: dict
+    warnings: list[str] = field(default_factory=list)
+
+    def segment(self, name: str) -> Segment:
+        """The segment called ``name`` (KeyError if none)."""
+        for s in self.segments:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+
+def _is_pow2(n: int) -> bool:
+    return n >= 1 and (n & (n - 1)) == 0
+
+
+class _Checker:
+    """Typed accessors that raise ScenarioError naming ``file`` and the dotted key."""
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+
+    def fail(self, key: str | None, value: Any, message: str) -> ScenarioError:
+        return ScenarioError(self.file, key, value, message)
+
+    def table(self, value: Any, key: str, allowed: tuple[str, ...]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(key, value, f"must be a table, got {type(value).__name__}")
+        for k, v in value.items():
+            if k not in allowed:
+                raise self.fail(_join(key, k), v, f"unknown key; allowed: {', '.join(allowed)}")
+        return value
+
+    def required(self, table: dict, parent: str, name: str) -> Any:
+        if name not in table:
+            raise self.fail(_join(parent, name), _MISSING, "missing (required)")
+        return table[name]
+
+    def number(self, value: Any, key: str) -> float:
+        # bool is a subclass of int in Python, but `radius = true` is a mistake.
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, value, f"must be a number, got {type(value).__name__}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.fail(key, value, "must be finite")
+        return x
+
+    def positive(self, value: Any, key: str) -> float:
+        x = self.number(value, key)
+        if x <= 0:
+            raise self.fail(key, value, "must be positive")
+        return x
+
+    def integer(self, value: Any, key: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, value, f"must be an integer, got {type(value).__name__}")
+        return value
+
+    def pow2(self, value: Any, key: str) -> int:
+        n = self.integer(value, key)
+        if n < 1:
+            raise self.fail(key, value, "must be at least 1")
+        if not _is_pow2(n):
+            raise self.fail(key, value, "must be a power of two")
+        return n
+
+    def string(self, value: Any, key: str, nonempty: bool = False) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, value, f"must be a string, got {type(value).__name__}")
+        if nonempty and value == "":
+            raise self.fail(key, value, "must be a non-empty string")
+        return value
+
+    def point(self, value: Any, key: str) -> tuple[float, float, float]:
+        if not isinstance(value, list):
+            raise self.fail(key, value, f"a point must be a list of 3 numbers, got {type(value).__name__}")
+        if len(value) != 3:
+            raise self.fail(key, value, "a point needs 3 coordinates")
+        return tuple(self.number(c, f"{key}[{i}]") for i, c in enumerate(value))  # type: ignore[return-value]
+
+    def list_(self, value: Any, key: str) -> list:
+        if not isinstance(value, list):
+            raise self.fail(key, value, f"must be a list, got {type(value).__name__}")
+        return value
+
+
+def _join(parent: str, name: str) -> str:
+    # Bare TOML-style keys stay dotted; anything else (hostile names) is quoted so the key is unambiguous.
+    if name.replace("_", "").replace("-", "").isalnum() and name.isascii():
+        return f"{parent}.{name}" if parent else name
+    return f"{parent}[{name!r}]" if parent else repr(name)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raise ScenarioError on the first problem found."""
+    p = Path(path)
+    file = str(path)
+    c = _Checker(file)
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise c.fail(None, _MISSING, f"cannot read: {exc.strerror or exc}") from None
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise c.fail(None, _MISSING, f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise c.fail(None, _MISSING, f"TOML syntax error: {exc}") from None
+
+    c.table(doc, "", _TOP_KEYS)
+    warnings: list[str] = []
+    name = c.string(doc["name"], "name", nonempty=True) if "name" in doc else p.stem
+
+    environment = _environment(c, c.required(doc, "", "environment"), p.parent, warnings)
+
+    robot = c.table(c.required(doc, "", "robot"), "robot", ("radius",))
+    radius = c.positive(c.required(robot, "robot", "radius"), "robot.radius")
+
+    motion = c.table(c.required(doc, "", "motion"), "motion", ("step", "segment"))
+    step = c.positive(c.required(motion, "motion", "step"), "motion.step")
+    segments = _segments(c, c.required(motion, "motion", "segment"))
+
+    start, nxt = _behaviour(c, doc.get("behaviour", _MISSING), segments)
+    _check_continuity(c, segments, nxt, explicit="behaviour" in doc and "next" in doc["behaviour"])
+    warnings.extend(_unreachable(segments, start, nxt))
+
+    verify = _verify(c, doc.get("verify", {}))
+    return Scenario(path=p, name=name, environment=environment, radius=radius, step=step,
+                    segments=segments, start=start, next=nxt, verify=verify, warnings=warnings)
+
+
+def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -> Environment:
+    env = c.table(value, "environment", _ALL_ENV_KEYS)
+    kinds = [k for k in _ENV_KINDS if k in env]
+    if not kinds:
+        raise c.fail("environment", env, f"no environment given; set exactly one of {', '.join(_ENV_KINDS)}")
+    if len(kinds) > 1:
+        raise c.fail("environment", {k: env[k] for k in kinds},
+                     f"two environments given ({' and '.join(kinds)}); set exactly one")
+    kind = kinds[0]
+    for k, v in env.items():
+        if k not in _ENV_KEYS[kind]:
+            raise c.fail(f"environment.{k}", v,
+                         f"unknown key for a {kind} environment; allowed: {', '.join(_ENV_KEYS[kind])}")
+
+    if kind in ("binvox", "npy"):
+        path = _env_path(c, env[kind], f"environment.{kind}", base_dir)
+        if kind == "binvox":
+            return Environment(kind=kind, path=path)
+        translate = c.point(c.required(env, "environment", "translate"), "environment.translate")
+        voxel_size = c.positive(c.required(env, "environment", "voxel_size"), "environment.voxel_size")
+        return Environment(kind=kind, path=path, translate=translate, voxel_size=voxel_size)
+
+    bounds = c.table(c.required(env, "environment", "bounds"), "environment.bounds", ("min", "size"))
+    bmin = c.point(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
+    bsize = c.positive(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
+    resolution = c.pow2(c.required(env, "environment", "resolution"), "environment.resolution")
+    boxes: list[tuple[tuple, tuple]] = []
+    names: list[str | None] = []
+    for i, b in enumerate(c.list_(env["boxes"], "environment.boxes")):
+        key = f"environment.boxes[{i}]"
+        c.table(b, key, ("min", "max", "name"))
+        lo = c.point(c.required(b, key, "min"), f"{key}.min")
+        hi = c.point(c.required(b, key, "max"), f"{key}.max")
+        for axis in range(3):
+            if lo[axis] > hi[axis]:
+                raise c.fail(f"{key}.min", list(lo), f"min > max on axis {'xyz'[axis]} (max is {list(hi)})")
+        names.append(c.string(b["name"], f"{key}.name") if "name" in b else None)
+        boxes.append((lo, hi))
+        bhi = tuple(m + bsize for m in bmin)
+        if any(hi[a] < bmin[a] or lo[a] > bhi[a] for a in range(3)):
+            # Not an error: the box is simply clipped away, but it is probably a typo.
+            label = f" ({names[-1]!r})" if names[-1] is not None else ""
+            warnings.append(_one_line(f"{key}{label} lies entirely outside environment.bounds and has no effect"))
+    return Environment(kind="boxes", boxes=boxes, bounds_min=bmin, bounds_size=bsize,
+                       resolution=resolution, box_names=names)
+
+
+def _env_path(c: _Checker, value: Any, key: str, base_dir: Path) -> Path:
+    s = c.string(value, key, nonempty=True)
+    # Relative to the scenario file, not the working directory, so scenarios are portable.
+    path = (base_dir / s).resolve()
+    if not path.exists():
+        raise c.fail(key, value, f"file not found (looked for {path})")
+    if not path.is_file():
+        raise c.fail(key, value, f"not a regular file ({path})")
+    return path
+
+
+def _segments(c: _Checker, value: Any) -> list[Segment]:
+    items = c.list_(value, "motion.segment")
+    if not items:
+        raise c.fail("motion.segment", items, "at least one segment is required")
+    segments: list[Segment] = []
+    first_index: dict[str, int] = {}
+    for i, item in enumerate(items):
+        key = f"motion.segment[{i}]"
+        c.table(item, key, ("name", "waypoints"))
+        # Names are free text on purpose: they are never spliced into model text unsanitised.
+        name = c.string(c.required(item, key, "name"), f"{key}.name", nonempty=True)
+        if name in first_index:
+            raise c.fail(f"{key}.name", name, f"duplicate segment name (also motion.segment[{first_index[name]}])")
+        first_index[name] = i
+        wps = c.list_(c.required(item, key, "waypoints"), f"{key}.waypoints")
+        if len(wps) < 2:
+            raise c.fail(f"{key}.waypoints", wps, "a polyline needs at least two points")
+        pts = [c.point(w, f"{key}.waypoints[{j}]") for j, w in enumerate(wps)]
+        segments.append(Segment(name=name, waypoints=np.array(pts, dtype=float).reshape(-1, 3)))
+    return segments
+
+
+def _behaviour(c: _Checker, value: Any, segments: list[Segment]) -> tuple[str, dict[str, list[str]]]:
+    names = [s.name for s in segments]
+    known = set(names)
+    # Default: file order, once; the last segment has no successor.
+    default_next = {n: ([names[i + 1]] if i + 1 < len(names) else []) for i, n in enumerate(names)}
+    if value is _MISSING:
+        return names[0], default_next
+    beh = c.table(value, "behaviour", ("start", "next"))
+    start = names[0]
+    if "start" in beh:
+        start = c.string(beh["start"], "behaviour.start")
+        if start not in known:
+            raise c.fail("behaviour.start", start, "names no segment")
+    if "next" not in beh:
+        return start, default_next
+    table = beh["next"]
+    if not isinstance(table, dict):
+        raise c.fail("behaviour.next", table, f"must be a table, got {type(table).__name__}")
+    nxt: dict[str, list[str]] = {n: [] for n in names}
+    for src, targets in table.items():
+        key = _join("behaviour.next", src)
+        if src not in known:
+            raise c.fail(key, targets, f"key {src!r} names no segment")
+        c.list_(targets, key)
+        seen: list[str] = []
+        for j, t in enumerate(targets):
+            c.string(t, f"{key}[{j}]")
+            if t not in known:
+                raise c.fail(f"{key}[{j}]", t, "names no segment")
+            if t in seen:
+                raise c.fail(f"{key}[{j}]", t, "successor listed twice")
+            seen.append(t)
+        nxt[src] = seen
+    return start, nxt
+
+
+def _check_continuity(c: _Checker, segments: list[Segment], nxt: dict[str, list[str]], explicit: bool) -> None:
+    index = {s.name: i for i, s in enumerate(segments)}
+    for s in segments:
+        end = s.waypoints[-1]
+        for j, t in enumerate(nxt[s.name]):
+            begin = segments[index[t]].waypoints[0]
+            gap = float(np.linalg.norm(begin - end))
+            if gap > CONTINUITY_TOL:
+                # Point at whatever the user wrote that made t follow s.
+                key = (f"{_join('behaviour.next', s.name)}[{j}]" if explicit
+                       else f"motion.segment[{index[t]}].waypoints[0]")
+                value = t if explicit else begin.tolist()
+                raise c.fail(key, value,
+                             f"segment {t!r} starts {gap:.6g} m from where its predecessor {s.name!r} ends "
+                             f"({begin.tolist()} vs {end.tolist()})")
+
+
+def _unreachable(segments: list[Segment], start: str, nxt: dict[str, list[str]]) -> list[str]:
+    seen = {start}
+    queue = deque([start])
+    while queue:
+        for t in nxt[queue.popleft()]:
+            if t not in seen:
+                seen.add(t)
+                queue.append(t)
+    return [_one_line(f"segment {s.name!r} is unreachable from start {start!r} through behaviour.next")
+            for s in segments if s.name not in seen]
+
+
+def _check_verify_value(c: _Checker, k: str, v: Any) -> Any:
+    key = f"verify.{k}"
+    if k in ("base", "max"):
+        return c.pow2(v, key)
+    if k in ("backend", "refine", "encoding"):
+        return c.string(v, key, nonempty=True)
+    return c.positive(v, key)  # timeout
+
+
+def _verify(c: _Checker, value: Any) -> dict:
+    ver = c.table(value, "verify", tuple(VERIFY_DEFAULTS))
+    out = {k: _check_verify_value(c, k, v) for k, v in ver.items()}
+    if "base" in out and "max" in out and out["base"] > out["max"]:
+        raise c.fail("verify.base", out["base"], f"must not exceed verify.max = {out['max']}")
+    return out
+
+
+def resolve_verify(scenario: Scenario, overrides: dict) -> dict:
+    """Command-line overrides (None = not given) over the file's [verify] over VERIFY_DEFAULTS.
+
+    ``max`` may stay None, meaning the grid's own resolution. Bad flag values are
+    reported with file "command line".
+    """
+    cli = _Checker("command line")
+    filec = _Checker(str(scenario.path))
+    given = {k: v for k, v in overrides.items() if v is not None}
+    for k, v in given.items():
+        if k not in VERIFY_DEFAULTS:
+            raise cli.fail(f"verify.{k}", v, f"unknown option; allowed: {', '.join(VERIFY_DEFAULTS)}")
+        given[k] = _check_verify_value(cli, k, v)
+    merged = {**VERIFY_DEFAULTS, **scenario.verify, **given}
+    base, mx = merged["base"], merged["max"]
+    if mx is not None and base > mx:
+        # Blame the command line if either side of the comparison came from a flag.
+        src = cli if ("base" in given or "max" in given) else filec
+        raise src.fail("verify.base", base, f"must not exceed verify.max = {mx}")
+    return merged
