@@ -64,6 +64,56 @@ class _InputGrid:
             self.cols, self.size = {}, 1
 
 
+class _Reach:
+    """Breadth-first exploration of one behaviour, extended on demand.
+
+    The refinement loop changes only the environment between checks, so the
+    reachable states of the same init/next (and the defines they read) are kept
+    and reused: an exact cache keyed by those expressions, not a guess.
+    """
+
+    def __init__(self, model: Model, nxt_grid: _InputGrid, use_bitmap: bool, total: int,
+                 encode: Any, decode: Any, init_keys: np.ndarray) -> None:
+        self.model, self.grid, self.encode, self.decode = model, nxt_grid, encode, decode
+        self.use_bitmap = use_bitmap
+        self.visited_bits = np.zeros(total, dtype=bool) if use_bitmap else None
+        self.visited_set: set[int] = set()
+        self.parent: dict[int, tuple[int, int]] = {}  # key -> (parent key, next-input index)
+        self.layers: list[np.ndarray] = [init_keys]
+        self._mark(init_keys)
+        self.explored = int(init_keys.size)
+        self.complete = False
+
+    def _mark(self, keys: np.ndarray) -> None:
+        if self.use_bitmap:
+            self.visited_bits[keys] = True
+        else:
+            self.visited_set.update(int(k) for k in keys)
+
+    def extend(self) -> bool:
+        """Add the next layer; False when the exploration is complete."""
+        if self.complete:
+            return False
+        frontier = self.layers[-1]
+        succ, par, inp = ExplicitBackend._successors(self.model, frontier, self.decode, self.encode, self.grid)
+        if self.use_bitmap:
+            new = ~self.visited_bits[succ]
+        else:
+            new = np.array([int(k) not in self.visited_set for k in succ], dtype=bool)
+        succ, par, inp = succ[new], par[new], inp[new]
+        succ, first = np.unique(succ, return_index=True)
+        par, inp = par[first], inp[first]
+        if succ.size == 0:
+            self.complete = True
+            return False
+        self._mark(succ)
+        for k, p, i in zip(succ.tolist(), par.tolist(), inp.tolist()):
+            self.parent[k] = (p, i)
+        self.explored += int(succ.size)
+        self.layers.append(succ)
+        return True
+
+
 class ExplicitBackend(Backend):
     name = "explicit"
     description = "breadth-first explicit-state search in numpy (complete, shortest counterexamples)"
@@ -73,6 +123,10 @@ class ExplicitBackend(Backend):
         "state_limit": (int, 5_000_000, "stop with UNKNOWN after this many reachable states"),
         "input_limit": (int, 5_000_000, "refuse models whose inputs have more combined values"),
     }
+
+    def __init__(self, **opts: Any) -> None:
+        super().__init__(**opts)
+        self._cache: dict[Any, _Reach] = {}
 
     def check(self, model: Model, *, timeout: Optional[float] = None,
               progress: Optional[ProgressFn] = None) -> CheckResult:
@@ -86,6 +140,8 @@ class ExplicitBackend(Backend):
         for i in range(len(svars) - 2, -1, -1):
             stride[i] = stride[i + 1] * radix[i + 1]
         total = int(np.prod(radix.astype(object)))
+        if total >= 1 << 62:
+            return self._unknown(f"state space of {total} values does not fit 64-bit keys", t0, 0)
 
         def encode(cols: dict[str, np.ndarray]) -> np.ndarray:
             key = np.zeros(len(next(iter(cols.values()))), dtype=np.int64)
@@ -96,7 +152,8 @@ class ExplicitBackend(Backend):
         def decode(keys: np.ndarray) -> dict[str, np.ndarray]:
             return {v: (keys // stride[i]) % radix[i] + lo[i] for i, v in enumerate(svars)}
 
-        next_inputs = sorted(_support(model, [e for o in model.next.values() for e in o]) & set(model.inputs))
+        next_exprs = [e for o in model.next.values() for e in o]
+        next_inputs = sorted(_support(model, next_exprs) & set(model.inputs))
         inv_inputs = sorted(_support(model, list(model.invariants.values())) & set(model.inputs))
         for names in (next_inputs, inv_inputs):
             n = int(np.prod([model.inputs[x].size() for x in names] or [1]))
@@ -105,80 +162,49 @@ class ExplicitBackend(Backend):
         nxt_grid = _InputGrid(model, next_inputs)
         inv_grid = _InputGrid(model, inv_inputs)
 
-        # initial states: every combination of the init options
-        init_vals = [sorted({int(evaluate(o, {}, model)) for o in model.init[v]}) for v in svars]
-        init_keys = np.unique(encode({v: np.array(c, dtype=np.int64) for v, c in
-                                      zip(svars, zip(*itertools.product(*init_vals)))}))
+        key = (tuple(model.state.items()), tuple((n, model.inputs[n]) for n in next_inputs),
+               tuple(model.init.items()), tuple(model.next.items()),
+               tuple((d, model.defines[d]) for d in sorted(_defines_read(model, next_exprs))))
+        reach = self._cache.get(key)
+        reused = reach is not None
+        if reach is None:
+            init_vals = [sorted({int(evaluate(o, {}, model)) for o in model.init[v]}) for v in svars]
+            init_keys = np.unique(encode({v: np.array(c, dtype=np.int64) for v, c in
+                                          zip(svars, zip(*itertools.product(*init_vals)))}))
+            reach = _Reach(model, nxt_grid, total <= (1 << 28), total, encode, decode, init_keys)
+            self._cache = {key: reach}  # keep one behaviour: the loop never changes it
+        reach.model = model  # next reads only the cached defines, identical in this model
 
-        use_bitmap = total <= (1 << 28)
-        visited_bits = np.zeros(total, dtype=bool) if use_bitmap else None
-        visited_set: set[int] = set()
-        parent: dict[int, tuple[int, int]] = {}  # key -> (parent key, next-input index)
-        layers: list[np.ndarray] = []
-        frontier = init_keys
-        if use_bitmap:
-            visited_bits[frontier] = True
-        else:
-            visited_set.update(int(k) for k in frontier)
-        explored = int(frontier.size)
-        pending: list[np.ndarray] = []
-        pending_n = 0
-        depth = 0
-
-        def flush() -> Optional[tuple[int, int, int]]:
-            nonlocal pending, pending_n
-            if not pending:
-                return None
-            base_depth = depth - len(pending) + 1
-            for j, layer in enumerate(pending):
-                hit = self._violations(model, layer, decode, inv_grid)
-                if hit is not None:
-                    pending, pending_n = [], 0
-                    return (base_depth + j, hit[0], hit[1])
-            pending, pending_n = [], 0
-            return None
-
+        checked = 0  # layers checked so far
         while True:
-            layers.append(frontier)
-            pending.append(frontier)
-            pending_n += int(frontier.size) * inv_grid.size
-            found = None
-            if pending_n >= _CHUNK:
-                found = flush()
-            if found is None and frontier.size:
-                succ, succ_parent, succ_inp = self._successors(model, frontier, decode, encode, nxt_grid)
-                if use_bitmap:
-                    new = ~visited_bits[succ]
-                else:
-                    new = np.array([int(k) not in visited_set for k in succ], dtype=bool)
-                succ, succ_parent, succ_inp = succ[new], succ_parent[new], succ_inp[new]
-                succ, first = np.unique(succ, return_index=True)
-                succ_parent, succ_inp = succ_parent[first], succ_inp[first]
-                if use_bitmap:
-                    visited_bits[succ] = True
-                else:
-                    visited_set.update(int(k) for k in succ)
-                for k, p, i in zip(succ.tolist(), succ_parent.tolist(), succ_inp.tolist()):
-                    parent[k] = (p, i)
-                explored += int(succ.size)
-                frontier = succ
-            else:
-                frontier = np.zeros(0, dtype=np.int64)
-            if found is None and frontier.size == 0:
-                found = flush()
-                if found is None:
-                    return CheckResult(Verdict.SAFE, self.name, proof=Proof.COMPLETE,
-                                       seconds=time.perf_counter() - t0,
-                                       stats={"states": explored, "depth": depth})
-            if found is not None:
-                return self._trace(model, found, parent, decode, nxt_grid, inv_grid, explored, t0)
-            depth += 1
-            if explored > self.opts["state_limit"]:
-                return self._unknown(f"state limit {self.opts['state_limit']} reached at depth {depth}", t0, explored)
-            if timeout is not None and time.perf_counter() - t0 > timeout:
-                return self._unknown(f"timeout after {timeout:g} s at depth {depth}", t0, explored)
-            if progress is not None and depth % 32 == 0:
-                progress({"states": explored, "depth": depth})
+            # gather layers until a batch is large enough (or the exploration ends)
+            batch_n = 0
+            end = checked
+            while batch_n < _CHUNK:
+                if end == len(reach.layers) and not reach.extend():
+                    break
+                batch_n += int(reach.layers[end].size) * inv_grid.size
+                end += 1
+                if reach.explored > self.opts["state_limit"]:
+                    return self._unknown(f"state limit {self.opts['state_limit']} reached at depth {end}",
+                                         t0, reach.explored)
+                if timeout is not None and time.perf_counter() - t0 > timeout:
+                    return self._unknown(f"timeout after {timeout:g} s at depth {end}", t0, reach.explored)
+                if progress is not None and end % 64 == 0:
+                    progress({"states": reach.explored, "depth": end})
+            if end == checked:
+                return CheckResult(Verdict.SAFE, self.name, proof=Proof.COMPLETE,
+                                   seconds=time.perf_counter() - t0,
+                                   stats={"states": reach.explored, "depth": len(reach.layers) - 1,
+                                          "reused_exploration": reused})
+            part = reach.layers[checked:end]
+            keys = np.concatenate(part)
+            layer_of = np.repeat(np.arange(checked, end), [len(p) for p in part])
+            hit = self._violations(model, keys, layer_of, decode, inv_grid)
+            if hit is not None:
+                return self._trace(model, hit, reach.parent, decode, nxt_grid, inv_grid, reach.explored, t0,
+                                   reused)
+            checked = end
 
     # ------------------------------------------------------------ helpers
 
@@ -186,10 +212,11 @@ class ExplicitBackend(Backend):
         return CheckResult(Verdict.UNKNOWN, self.name, reason=reason,
                            seconds=time.perf_counter() - t0, stats={"states": explored})
 
-    def _violations(self, model: Model, keys: np.ndarray, decode: Any,
-                    grid: _InputGrid) -> Optional[tuple[int, int]]:
-        """(state key, input index) of the first violation among ``keys``, or None."""
-        keys = np.sort(keys)
+    def _violations(self, model: Model, keys: np.ndarray, layer_of: np.ndarray, decode: Any,
+                    grid: _InputGrid) -> Optional[tuple[int, int, int]]:
+        """(layer, state key, input index) of the least (layer, key, input) violation, or None."""
+        order = np.lexsort((keys, layer_of))
+        keys, layer_of = keys[order], layer_of[order]
         rows = max(1, _CHUNK // grid.size)
         for s in range(0, keys.size, rows):
             part = keys[s:s + rows]
@@ -201,10 +228,11 @@ class ExplicitBackend(Backend):
                 bad |= ~np.broadcast_to(evaluate(inv, env, model, cache), bad.shape)
             if bad.any():
                 r, c = np.unravel_index(int(np.argmax(bad.ravel())), bad.shape)
-                return int(part[r]), int(c)
+                return int(layer_of[s + r]), int(part[r]), int(c)
         return None
 
-    def _successors(self, model: Model, keys: np.ndarray, decode: Any, encode: Any,
+    @staticmethod
+    def _successors(model: Model, keys: np.ndarray, decode: Any, encode: Any,
                     grid: _InputGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All successor keys, with their parent key and next-input index."""
         env: dict[str, Any] = {v: c[:, None] for v, c in decode(keys).items()}
@@ -237,7 +265,7 @@ class ExplicitBackend(Backend):
 
     def _trace(self, model: Model, found: tuple[int, int, int], parent: dict[int, tuple[int, int]],
                decode: Any, nxt_grid: _InputGrid, inv_grid: _InputGrid, explored: int,
-               t0: float) -> CheckResult:
+               t0: float, reused: bool) -> CheckResult:
         depth, key, inv_idx = found
         chain = [(key, None)]
         while chain[-1][0] in parent:
@@ -262,7 +290,19 @@ class ExplicitBackend(Backend):
         assert len(steps) == depth + 1
         return CheckResult(Verdict.UNSAFE, self.name, trace=Trace(steps, violated),
                            seconds=time.perf_counter() - t0,
-                           stats={"states": explored, "depth": depth})
+                           stats={"states": explored, "depth": depth, "reused_exploration": reused})
+
+
+def _defines_read(model: Model, exprs: list[Expr]) -> set[str]:
+    """Defines that ``exprs`` read, transitively."""
+    out: set[str] = set()
+    stack = [n for e in exprs for n in free_names(e)]
+    while stack:
+        n = stack.pop()
+        if n in model.defines and n not in out:
+            out.add(n)
+            stack.extend(free_names(model.defines[n]))
+    return out
 
 
 @hookimpl

@@ -21,6 +21,7 @@ strings (segment names, scenario names) never appear in a model, only in
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Union
@@ -196,6 +197,11 @@ class Lookup(Expr):
     table: tuple[int, ...]
     index: Expr
     default: int = 0
+
+    @functools.cached_property
+    def array(self) -> np.ndarray:
+        """The table with ``default`` appended, as int64 (built once: tables can be large)."""
+        return np.asarray(self.table + (self.default,), dtype=np.int64)
 
 
 TRUE = Const(True)
@@ -411,7 +417,7 @@ def evaluate(e: Expr, env: Mapping[str, Any], model: "Model | None" = None,
             return out
         if isinstance(x, Lookup):
             idx = np.asarray(ev(x.index), dtype=np.int64)
-            table = np.asarray(x.table + (x.default,), dtype=np.int64)
+            table = x.array
             ok = (idx >= 0) & (idx < len(x.table))
             res = table[np.where(ok, idx, len(x.table))]
             return res if res.ndim else np.int64(res)

@@ -100,7 +100,6 @@ def replay(model: Model, trace: Trace) -> Trace:
         raise TraceError("empty trace")
     inv = model.invariants[trace.invariant]
     names = list(model.state) + list(model.inputs)
-    prev: Optional[dict[str, int]] = None
     for t, step in enumerate(trace.steps):
         missing = [n for n in names if n not in step]
         if missing:
@@ -108,18 +107,24 @@ def replay(model: Model, trace: Trace) -> Trace:
         for n in names:
             if not _in_domain(model, n, int(step[n])):
                 raise TraceError(f"step {t}: {n} = {step[n]} is outside its domain")
-        env = {n: np.int64(step[n]) for n in names}
-        if prev is None:
-            for v, opts in model.init.items():
-                if not any(int(evaluate(o, env, model)) == step[v] for o in opts):
-                    raise TraceError(f"step 0: {v} = {step[v]} is not an initial value")
-        else:
-            penv = {n: np.int64(prev[n]) for n in names}
-            cache: dict[str, Any] = {}
-            for v, opts in model.next.items():
-                if not any(int(evaluate(o, penv, model, cache)) == step[v] for o in opts):
-                    raise TraceError(f"step {t}: {v} = {step[v]} does not follow from step {t - 1}")
-        if not bool(evaluate(inv, env, model)):
-            return Trace(steps=[dict(s) for s in trace.steps[: t + 1]], invariant=trace.invariant)
-        prev = step
-    raise TraceError(f"invariant {trace.invariant} holds at every step of the trace")
+    # evaluate every step at once: columns of values over the steps
+    cols = {n: np.array([int(s[n]) for s in trace.steps], dtype=np.int64) for n in names}
+    first = {n: c[0] for n, c in cols.items()}
+    for v, opts in model.init.items():
+        if not any(int(evaluate(o, first, model)) == first[v] for o in opts):
+            raise TraceError(f"step 0: {v} = {first[v]} is not an initial value")
+    if len(trace.steps) > 1:
+        prev = {n: c[:-1] for n, c in cols.items()}
+        cache: dict[str, Any] = {}
+        for v, opts in model.next.items():
+            ok = np.zeros(len(trace.steps) - 1, dtype=bool)
+            for o in opts:
+                ok |= np.broadcast_to(evaluate(o, prev, model, cache), ok.shape) == cols[v][1:]
+            if not ok.all():
+                t = int(np.argmin(ok)) + 1
+                raise TraceError(f"step {t}: {v} = {cols[v][t]} does not follow from step {t - 1}")
+    holds = np.broadcast_to(evaluate(inv, cols, model), (len(trace.steps),))
+    if holds.all():
+        raise TraceError(f"invariant {trace.invariant} holds at every step of the trace")
+    t = int(np.argmin(holds))
+    return Trace(steps=[dict(s) for s in trace.steps[: t + 1]], invariant=trace.invariant)

@@ -1,0 +1,292 @@
+"""Command line: verify, info, plugins, install.
+
+Exit codes (documented in README):
+  0 SAFE, 1 UNSAFE, 2 UNKNOWN,
+  3 bad input (arguments, scenario file, grid file),
+  4 a backend, strategy or encoding is unknown or not available here,
+  5 an install failed,
+  6 internal error (a bug: rerun with --debug for the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+EXIT_SAFE, EXIT_UNSAFE, EXIT_UNKNOWN = 0, 1, 2
+EXIT_INPUT, EXIT_PLUGIN, EXIT_INSTALL, EXIT_INTERNAL = 3, 4, 5, 6
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse would exit 2, which means UNKNOWN here
+        self.print_usage(sys.stderr)
+        print(f"voxcegar: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_INPUT)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="voxcegar", description="Prove a robot motion collision-free against a voxel "
+                "environment, or show the first collision, by model checking with selective refinement.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    v = sub.add_parser("verify", help="verify a scenario")
+    v.add_argument("scenario", help="scenario file (TOML)")
+    v.add_argument("--backend", help="model checker (see `voxcegar plugins`; default explicit)")
+    v.add_argument("--base", type=int, help="Base-resolution to start from (power of two; default 4)")
+    v.add_argument("--max", type=int, dest="max", help="Max-resolution (power of two; default: the grid's)")
+    v.add_argument("--refine", help="refinement strategy (default single)")
+    v.add_argument("--encoding", help="environment encoding (default: the backend's preferred one)")
+    v.add_argument("--timeout", type=float, help="global time limit in seconds (UNKNOWN when reached)")
+    v.add_argument("--json", metavar="PATH", help="write the machine-readable report here")
+    v.add_argument("--paper-mode", action="store_true",
+                   help="no Max-res check of counterexamples: refine until the hit voxel is at Max (as the paper)")
+    v.add_argument("--option", "-o", action="append", default=[], metavar="KEY=VALUE",
+                   help="backend option, repeatable (e.g. -o state_limit=100000)")
+    v.add_argument("--solver", help="bmc backend: pySMT solver name (default z3)")
+    v.add_argument("--engine", help="nuxmv backend: bdd, ic3 or bmc")
+    v.add_argument("--keep-files", action="store_true", help="SMV backends: keep the model and trace files")
+    v.add_argument("--figure", metavar="PATH.png", help="draw the evolution of the abstract grid")
+    v.add_argument("--quiet", "-q", action="store_true", help="no progress and no table, only the verdict line")
+
+    i = sub.add_parser("info", help="describe a grid file (binvox or npy)")
+    i.add_argument("grid", help="grid file")
+    i.add_argument("--json", metavar="PATH", help="write the facts as JSON")
+
+    sub.add_parser("plugins", help="list registered backends, strategies and encodings")
+
+    ins = sub.add_parser("install", help="build and install a checker binary")
+    ins.add_argument("what", choices=["nusmv"], help="what to install")
+    ins.add_argument("--force", action="store_true", help="rebuild even when installed")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"verify": _verify, "info": _info, "plugins": _plugins, "install": _install}[args.command](args)
+    except KeyboardInterrupt:
+        print("voxcegar: interrupted", file=sys.stderr)
+        return EXIT_UNKNOWN
+    except Exception as exc:  # one line, never a traceback, unless asked
+        code, msg = _classify(exc)
+        if args.debug:
+            raise
+        print(f"voxcegar: {msg}", file=sys.stderr)
+        return code
+
+
+def _classify(exc: Exception) -> tuple[int, str]:
+    from .grid import GridError
+    from .plugins import PluginError
+    from .scenario import ScenarioError
+
+    if isinstance(exc, (ScenarioError, GridError)):
+        return EXIT_INPUT, str(exc)
+    if isinstance(exc, PluginError):
+        return EXIT_PLUGIN, str(exc)
+    if isinstance(exc, _InputError):
+        return EXIT_INPUT, str(exc)
+    if type(exc).__name__ == "InstallError":
+        return EXIT_INSTALL, str(exc)
+    return EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)"
+
+
+class _InputError(ValueError):
+    pass
+
+
+def _console(quiet: bool) -> Any:
+    from rich.console import Console
+    return Console(stderr=False, quiet=quiet, highlight=False)
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from . import plugins
+    from .environment import load_grid, max_grid
+    from .loop import prepare, run
+    from .report import build_report, render, write_json
+    from .scenario import load_scenario, resolve_verify
+
+    t0 = time.perf_counter()
+    scenario = load_scenario(args.scenario)
+    cfg = resolve_verify(scenario, {"base": args.base, "max": args.max, "backend": args.backend,
+                                    "refine": args.refine, "encoding": args.encoding, "timeout": args.timeout})
+    backend_cls = plugins.get_backend(cfg["backend"])
+    refiner = plugins.get_refiner(cfg["refine"])()
+    encoding_name = cfg["encoding"] or backend_cls.preferred_encoding
+    encoding = plugins.get_encoding(encoding_name)()
+    opts = _backend_options(args)
+    try:
+        backend = backend_cls(**opts)
+    except ValueError as exc:
+        raise plugins.PluginError(str(exc)) from None
+    _, backend_detail = backend_cls.availability()
+
+    grid, notes = load_grid(scenario.environment)
+    src = "command line" if args.max is not None else args.scenario
+    grid, more = max_grid(grid, cfg["max"], src)
+    notes += more
+    base = cfg["base"]
+    if base > grid.resolution:
+        raise _InputError(f"{'command line' if args.base is not None else args.scenario}: verify.base = {base}: "
+                          f"above Max-resolution {grid.resolution}")
+    problem = prepare(scenario, grid)
+    problem.notes = notes + problem.notes
+
+    console = _console(args.quiet)
+    tty = sys.stdout.isatty() and not args.quiet
+    for w in problem.warnings:
+        print(f"voxcegar: warning: {w}", file=sys.stderr)
+    progress, stop = _progress(tty, console)
+    try:
+        outcome = run(problem, backend, refiner, encoding, base, paper_mode=args.paper_mode,
+                      timeout=cfg["timeout"], progress=progress, snapshots=bool(args.figure))
+    finally:
+        stop()
+    report = build_report(problem, outcome, scenario=str(args.scenario), backend=backend.name,
+                          backend_detail=backend_detail, base=base, max_res=grid.resolution,
+                          refine=refiner.name, encoding=encoding.name, paper_mode=args.paper_mode)
+    report["seconds_total"] = round(time.perf_counter() - t0, 4)
+    if args.json:
+        write_json(report, args.json)
+    if args.figure:
+        from .figure import draw_evolution
+        draw_evolution(problem, outcome, args.figure)
+    if args.quiet:
+        print(_verdict_line(report))
+    else:
+        render(report, console)
+    return {"safe": EXIT_SAFE, "unsafe": EXIT_UNSAFE}.get(report["verdict"], EXIT_UNKNOWN)
+
+
+def _verdict_line(report: dict[str, Any]) -> str:
+    v = report["verdict"].upper()
+    if v == "SAFE":
+        return f"SAFE (proof: {report['proof']})"
+    if v == "UNSAFE":
+        c = report["counterexample"]
+        return f"UNSAFE: length {c['length']}, pose {c['pose']}, voxel {c['voxel']['index']}"
+    return f"UNKNOWN: {report['reason']}"
+
+
+def _backend_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    for item in args.option:
+        if "=" not in item:
+            raise _InputError(f"command line: --option {item!r}: expected KEY=VALUE")
+        k, v = item.split("=", 1)
+        opts[k.strip()] = _parse_value(v.strip())
+    if args.solver:
+        opts["solver"] = args.solver
+    if args.engine:
+        opts["engine"] = args.engine
+    if args.keep_files:
+        opts["keep_files"] = True
+    return opts
+
+
+def _parse_value(v: str) -> Any:
+    low = v.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for typ in (int, float):
+        try:
+            return typ(v)
+        except ValueError:
+            pass
+    return v
+
+
+def _progress(tty: bool, console: Any) -> tuple[Any, Any]:
+    """A rich status line while checking (only on a terminal)."""
+    if not tty:
+        return None, lambda: None
+    status = console.status("starting")
+    status.start()
+    state: dict[str, Any] = {}
+
+    def update(kind: str, info: dict[str, Any]) -> None:
+        state.update(info)
+        msg = f"check {state.get('iteration', '?')}: {state.get('leaves', '?')} leaves"
+        if "states" in state:
+            msg += f", {state['states']} states"
+        if "depth" in state:
+            msg += f", depth {state['depth']}"
+        status.update(msg)
+
+    return update, status.stop
+
+
+def _info(args: argparse.Namespace) -> int:
+    from .binvox import read_binvox
+    from .grid import GridError
+
+    path = Path(args.grid)
+    if not path.is_file():
+        raise GridError(f"{path}: no such file")
+    if path.suffix.lower() == ".npy":
+        import numpy as np
+        from .grid import pad_to_pow2
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise GridError(f"{path}: cannot read as .npy: {exc}") from None
+        facts = {"file": str(path), "format": "npy", "shape": list(arr.shape),
+                 "resolution": int(pad_to_pow2(np.zeros((1, 1, 1), bool)).shape[0]) if arr.ndim != 3 else
+                 int(max(arr.shape)), "solid": int(np.count_nonzero(arr)),
+                 "translate": None, "scale": None, "voxel_size": None,
+                 "note": "a .npy file carries no frame; the scenario gives translate and voxel_size"}
+    else:
+        grid, note = read_binvox(path)
+        facts = {"file": str(path), "format": "binvox", "resolution": grid.resolution, "solid": grid.solid,
+                 "translate": grid.translate.tolist(), "scale": grid.scale, "voxel_size": grid.voxel_size,
+                 "fill": round(grid.solid / grid.resolution ** 3, 6)}
+        if note:
+            facts["note"] = note
+    for k, v in facts.items():
+        print(f"{k:12s} {v}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(facts, indent=2) + "\n")
+    return 0
+
+
+def _plugins(args: argparse.Namespace) -> int:
+    from . import plugins
+    from rich.table import Table
+
+    console = _console(False)
+    t = Table(title="backends")
+    for c in ("name", "available", "detail", "capabilities", "options"):
+        t.add_column(c)
+    for name, cls in sorted(plugins.backends().items()):
+        ok, detail = cls.availability()
+        t.add_row(name, "yes" if ok else "no", detail, ", ".join(sorted(cls.capabilities)),
+                  ", ".join(sorted(cls.options)))
+    console.print(t)
+    for title, table in (("refinement strategies", plugins.refiners()), ("encodings", plugins.encodings())):
+        t = Table(title=title)
+        t.add_column("name")
+        t.add_column("description")
+        for name, cls in sorted(table.items()):
+            t.add_row(name, cls.description)
+        console.print(t)
+    dist = [p for p in plugins.pm.list_name_plugin() if not p[0].startswith("voxcegar.")]
+    if dist:
+        console.print("third-party plugins: " + ", ".join(str(n) for n, _ in dist))
+    return 0
+
+
+def _install(args: argparse.Namespace) -> int:
+    from voxcegar.backends.nusmv_install import install_nusmv
+    path = install_nusmv(force=args.force, progress=lambda m: print(m, file=sys.stderr))
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""Scenario geometry + current abstraction -> the backend-neutral model.
+
+The model (probe style, as in the paper): the state is the pose id; the inputs
+``ox, oy, oz`` choose a probe voxel ``(vx, vy, vz) = centre voxel + offset`` at
+Max-res; ``reach`` says whether the inflated sphere at this pose touches that
+voxel (see :mod:`geometry`); ``solid`` looks the voxel up in the abstraction
+through an environment encoding. The invariant ``no_collision`` is
+``!(reach & inside & solid)``. A counterexample thus names the pose and, through
+(vx, vy, vz), the abstract leaf that was hit. The behaviour part of the model
+never changes between iterations; only ``solid`` does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .abstraction import Abstraction, Leaf
+from .geometry import Stencil
+from .hookspecs import hookimpl
+from .model import (FALSE, Binary, Case, Const, Expr, IntType, Lookup, Model, Not, Var, conj, disj)
+from .motion import PoseGraph
+
+VX, VY, VZ = Var("vx"), Var("vy"), Var("vz")
+
+
+@dataclass
+class EnvView:
+    """What an encoding may read: the abstraction and the swept envelope (Max-res voxels)."""
+
+    abstraction: Abstraction
+    envelope: np.ndarray  # (m, 3) int, unique Max-res voxels some pose may touch
+    _leaves: "list[Leaf] | None" = None
+
+    @property
+    def max_res(self) -> int:
+        return self.abstraction.max_res
+
+    def envelope_leaves(self) -> list[Leaf]:
+        """The leaves the envelope meets (computed once per view: the view is per iteration)."""
+        if self._leaves is None:
+            self._leaves = self.abstraction.leaves_of(self.envelope)
+        return self._leaves
+
+
+def box_condition(lo: tuple[int, int, int], hi: tuple[int, int, int]) -> Expr:
+    """vx, vy, vz within the Max-res index box [lo, hi] (inclusive)."""
+    parts = []
+    for v, a, b in zip((VX, VY, VZ), lo, hi):
+        parts += [v.ge(int(a)), v.le(int(b))]
+    return conj(parts)
+
+
+def leaf_box(leaf: Leaf, max_res: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    s = max_res // leaf.res
+    lo = tuple(i * s for i in leaf.index)
+    return lo, tuple(i + s - 1 for i in lo)
+
+
+class Encoding:
+    """Turns the abstraction into the ``solid`` predicate over (vx, vy, vz)."""
+
+    name: ClassVar[str]
+    description: ClassVar[str] = ""
+
+    def solid(self, view: EnvView) -> Expr:
+        raise NotImplementedError
+
+
+class FlatEncoding(Encoding):
+    name = "flat"
+    description = "every leaf of the abstraction listed in one case (the paper's style; large)"
+
+    def solid(self, view: EnvView) -> Expr:
+        a = view.abstraction
+        branches = []
+        for r, idx in a.leaves_by_level():
+            vals = a.pyramid[r][idx[:, 0], idx[:, 1], idx[:, 2]]
+            for row, val in zip(idx, vals):
+                lo, hi = leaf_box(Leaf(r, tuple(row)), a.max_res)
+                branches.append((box_condition(lo, hi), Const(bool(val))))
+        return Case(tuple(branches), FALSE)
+
+
+class BoxesEncoding(Encoding):
+    name = "boxes"
+    description = "the SOLID leaves the swept envelope touches, as a disjunction of index boxes"
+
+    def solid(self, view: EnvView) -> Expr:
+        a = view.abstraction
+        boxes = [leaf_box(leaf, a.max_res) for leaf in view.envelope_leaves() if a.value(leaf)]
+        return disj([box_condition(lo, hi) for lo, hi in _merge_z(boxes)])
+
+
+def _merge_z(boxes: list[tuple[tuple[int, ...], tuple[int, ...]]]) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
+    """Join boxes with the same x/y extent that touch along z (same union, fewer terms)."""
+    boxes = sorted(boxes, key=lambda b: (b[0][0], b[1][0], b[0][1], b[1][1], b[0][2]))
+    out: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
+    for lo, hi in boxes:
+        if out:
+            plo, phi = out[-1]
+            if plo[:2] == lo[:2] and phi[:2] == hi[:2] and phi[2] + 1 == lo[2]:
+                out[-1] = (plo, hi)
+                continue
+        out.append((lo, hi))
+    return out
+
+
+class TableEncoding(Encoding):
+    name = "table"
+    description = "a dense lookup table of leaf values over the envelope's bounding box (fast explicitly)"
+
+    def solid(self, view: EnvView) -> Expr:
+        env = view.envelope
+        if not len(env):
+            return FALSE
+        lo, hi = env.min(axis=0), env.max(axis=0)
+        n = hi - lo + 1
+        g = np.stack(np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(lo, hi)], indexing="ij"), -1).reshape(-1, 3)
+        vals = view.abstraction.leaf_values_at(g).astype(np.int64)
+        if not vals.any():
+            return FALSE
+        index = (VX - int(lo[0])) * int(n[1] * n[2]) + (VY - int(lo[1])) * int(n[2]) + (VZ - int(lo[2]))
+        inside_box = box_condition(tuple(lo), tuple(hi))
+        return conj([inside_box, Lookup(tuple(vals.tolist()), index, 0).eq(1)])
+
+
+@hookimpl
+def register_encodings(register):
+    for cls in (FlatEncoding, BoxesEncoding, TableEncoding):
+        register(cls)
+
+
+def successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
+    """next(pose) as one option per branch index (the choice is nondeterministic)."""
+    pose = Var("pose")
+    fan = max(len(s) for s in graph.successors)
+    special = [(p, s) for p, s in enumerate(graph.successors) if s != (p + 1,)]
+    opts = []
+    for j in range(fan):
+        branches = tuple((pose.eq(p), Const(int(s[min(j, len(s) - 1)]))) for p, s in special)
+        opts.append(Case(branches, pose + 1) if branches else pose + 1)
+    return tuple(dict.fromkeys(opts))  # identical options are one choice
+
+
+def build_model(graph: PoseGraph, stencil: Stencil, view: EnvView, encoding: Encoding,
+                name: str = "voxcegar") -> Model:
+    """The collision model of ``graph`` against the abstraction in ``view``."""
+    P, R, Q, M = graph.n_poses, stencil.reach, stencil.q, stencil.max_res
+    pose = Var("pose")
+    defines: dict[str, Expr] = {}
+    for ax, a in enumerate("xyz"):
+        cv = stencil.centre_voxel[:, ax]
+        defines[f"c{a}"] = Lookup(tuple(int(v) for v in cv), pose, int(cv[0]))
+        defines[f"f{a}"] = Lookup(tuple(int(v) for v in stencil.subcell[:, ax]), pose, 0)
+        defines[f"v{a}"] = Var(f"c{a}") + Var(f"o{a}")
+        gidx = (Var(f"o{a}") + R) * Q + Var(f"f{a}")
+        defines[f"g{a}"] = Lookup(tuple(int(v) for v in stencil.gap2), gidx, 0)
+    defines["reach"] = (Var("gx") + Var("gy") + Var("gz")).le(stencil.threshold)
+    defines["inside"] = conj([c for v in (VX, VY, VZ) for c in (v.ge(0), v.le(M - 1))])
+    defines["solid"] = encoding.solid(view)
+    defines["hit"] = conj([Var("reach"), Var("inside"), Var("solid")])
+    model = Model(
+        name=name,
+        state={"pose": IntType(0, P - 1)},
+        inputs={f"o{a}": IntType(-R, R) for a in "xyz"},
+        defines=defines,
+        init={"pose": (Const(int(graph.start)),)},
+        next={"pose": successor_expr(graph)},
+        invariants={"no_collision": Not(Var("hit"))},
+        meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
+              "max_res": M, "encoding": encoding.name},
+    )
+    return model.validate()

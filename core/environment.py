@@ -1,0 +1,36 @@
+"""A scenario's [environment] -> the grid it describes, then the Max grid."""
+
+from __future__ import annotations
+
+from .binvox import read_binvox
+from .grid import GridError, VoxelGrid, is_pow2, load_npy, rasterize_boxes, reduce_to
+from .scenario import Environment
+
+
+def load_grid(env: Environment) -> tuple[VoxelGrid, list[str]]:
+    """The grid as given (binvox, npy, or rasterised boxes) and notes on what was done to it."""
+    notes: list[str] = []
+    if env.kind == "binvox":
+        grid, note = read_binvox(env.path)
+    elif env.kind == "npy":
+        grid, note = load_npy(str(env.path), env.translate, env.voxel_size)
+    elif env.kind == "boxes":
+        grid = rasterize_boxes(env.boxes, env.bounds_min, env.bounds_size, env.resolution)
+        note = ""
+    else:  # the scenario parser admits no other kind
+        raise GridError(f"unknown environment kind {env.kind!r}")
+    if note:
+        notes.append(f"{env.path}: {note}" if env.path else note)
+    return grid, notes
+
+
+def max_grid(grid: VoxelGrid, max_res: int | None, source: str) -> tuple[VoxelGrid, list[str]]:
+    """The Max grid: ``grid`` OR-pooled to ``max_res`` (None = the grid's own resolution)."""
+    if max_res is None:
+        return grid, []
+    if not is_pow2(max_res):
+        raise GridError(f"{source}: max = {max_res}: must be a power of two")
+    if max_res > grid.resolution:
+        raise GridError(f"{source}: max = {max_res}: above the grid's resolution {grid.resolution}")
+    notes = [f"grid {grid.resolution}^3 reduced to Max {max_res}^3 by OR-pooling"] if max_res < grid.resolution else []
+    return reduce_to(grid, max_res), notes

@@ -1,0 +1,107 @@
+"""Poses sampled along the segments, and the pose graph that is the robot's behaviour.
+
+The pose graph is built once per scenario; it is the same in every iteration of
+the refinement loop (only the environment changes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+
+def sample_polyline(waypoints: np.ndarray, step: float) -> np.ndarray:
+    """(k, 3) waypoints, metres -> (n, 3) poses at most ``step`` apart along the polyline.
+
+    Every waypoint is a pose (so both end points are); each edge is cut into equal
+    parts. Repeated waypoints give no extra pose.
+    """
+    waypoints = np.asarray(waypoints, dtype=float)
+    out = [waypoints[:1]]
+    for a, b in zip(waypoints[:-1], waypoints[1:]):
+        length = float(np.linalg.norm(b - a))
+        if length == 0.0:
+            continue
+        n = max(1, int(np.ceil(length / step - 1e-9)))
+        t = np.arange(1, n + 1, dtype=float)[:, None] / n
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
+@dataclass
+class PoseGraph:
+    """The behaviour: poses and who may follow whom.
+
+    positions  : (P, 3) float, metres, the sphere centre at each pose
+    segment_of : (P,) int, index into ``segment_names``
+    successors : list of P int tuples; a pose with no successor is never produced
+                 (a run that ends keeps the robot at its last pose: a self-loop)
+    start      : the initial pose id
+    """
+
+    positions: np.ndarray
+    segment_of: np.ndarray
+    segment_names: list[str]
+    successors: list[tuple[int, ...]]
+    start: int
+
+    @property
+    def n_poses(self) -> int:
+        return len(self.positions)
+
+    def max_spacing(self) -> float:
+        """Largest distance (metres) between a pose and one of its successors."""
+        gaps = [np.linalg.norm(self.positions[s] - self.positions[p])
+                for p, succ in enumerate(self.successors) for s in succ]
+        return float(max(gaps, default=0.0))
+
+    def depths(self) -> np.ndarray:
+        """(P,) int: breadth-first distance from the start (-1 where unreachable)."""
+        d = np.full(self.n_poses, -1, dtype=np.int64)
+        d[self.start] = 0
+        frontier = [self.start]
+        while frontier:
+            nxt = []
+            for p in frontier:
+                for s in self.successors[p]:
+                    if d[s] < 0:
+                        d[s] = d[p] + 1
+                        nxt.append(s)
+            frontier = nxt
+        return d
+
+
+def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
+                     successors: Mapping[str, Sequence[str]], step: float) -> PoseGraph:
+    """Sample every segment and link them.
+
+    segments   : (name, (k, 3) waypoints) in file order
+    successors : segment name -> names that may follow it (a choice is nondeterministic)
+
+    A successor starts where its predecessor ends, so the predecessor's last pose
+    leads to the successor's second pose (its first would repeat the position).
+    """
+    names = [n for n, _ in segments]
+    order = [start] + [n for n in names if n != start]  # the start segment's first pose is pose 0
+    wp = dict(segments)
+    first: dict[str, int] = {}
+    pos, seg_of = [], []
+    for name in order:
+        poses = sample_polyline(wp[name], step)
+        first[name] = sum(len(p) for p in pos)
+        pos.append(poses)
+        seg_of.append(np.full(len(poses), names.index(name)))
+    positions = np.concatenate(pos)
+    succ: list[tuple[int, ...]] = []
+    for name, poses in zip(order, pos):
+        f, n = first[name], len(poses)
+        for i in range(n - 1):
+            succ.append((f + i + 1,))
+        nxt = successors.get(name, [])
+        if nxt:
+            succ.append(tuple(first[m] + 1 if len(pos[order.index(m)]) > 1 else first[m] for m in nxt))
+        else:
+            succ.append((f + n - 1,))
+    return PoseGraph(positions, np.concatenate(seg_of), names, succ, first[start])

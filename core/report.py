@@ -1,0 +1,102 @@
+"""The machine-readable report (JSON) and its terminal rendering."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Optional
+
+from .loop import Outcome, Problem, _leaf_dict
+
+REPORT_VERSION = 1
+
+
+def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: str, backend_detail: str,
+                 base: int, max_res: int, refine: str, encoding: str, paper_mode: bool) -> dict[str, Any]:
+    cex = outcome.counterexample
+    cex_d: Optional[dict[str, Any]] = None
+    if cex is not None:
+        a = outcome.abstraction
+        real = outcome.real_voxel
+        g = problem.grid
+        lo, hi = g.box_of(real) if real is not None else (None, None)
+        last = cex.steps[-1]
+        cex_d = {
+            "length": cex.length,
+            "violating_step": cex.length - 1,
+            "pose": last["pose"], "segment": last["segment"], "position": last["position"],
+            "steps": cex.steps,
+            "voxel": {"resolution": g.resolution, "index": list(real) if real else None,
+                      "box": [[round(v, 6) for v in lo], [round(v, 6) for v in hi]] if real else None},
+            "hit_leaf": _leaf_dict(a, cex.leaf),
+            "probe_voxel": list(cex.probe_voxel),
+        }
+    return {
+        "report_version": REPORT_VERSION,
+        "scenario": scenario,
+        "name": problem.name,
+        "verdict": outcome.verdict.value,
+        "proof": outcome.proof,
+        "reason": outcome.reason,
+        "backend": backend,
+        "backend_detail": backend_detail,
+        "base": base,
+        "max": max_res,
+        "refine": refine,
+        "encoding": encoding,
+        "paper_mode": paper_mode,
+        "counterexample": cex_d,
+        "iterations": [vars(it) for it in outcome.iterations],
+        "refinements": outcome.refinements,
+        "seconds": round(outcome.seconds, 4),
+        "poses": problem.graph.n_poses,
+        "notes": problem.notes,
+        "warnings": problem.warnings,
+    }
+
+
+def write_json(report: dict[str, Any], path: str | Path) -> None:
+    Path(path).write_text(json.dumps(report, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(x: Any) -> Any:
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    if hasattr(x, "item"):
+        return x.item()
+    return str(x)
+
+
+def render(report: dict[str, Any], console: Any) -> None:
+    """Iterations table and verdict, for a person at a terminal (rich Console)."""
+    from rich.table import Table
+
+    t = Table(title=f"{report['name']}: {report['backend']}, base {report['base']}, max {report['max']}, "
+                    f"refine {report['refine']}, encoding {report['encoding']}")
+    for col in ("#", "leaves", "in model", "check s", "result", "length", "pose", "hit voxel (res: index)",
+                "refined"):
+        t.add_column(col, justify="right" if col not in ("result", "hit voxel (res: index)") else "left")
+    for it in report["iterations"]:
+        hit = it["hit"]
+        t.add_row(str(it["index"]), str(it["leaves"]), str(it["leaves_in_model"]), f"{it['seconds']:.3f}",
+                  it["verdict"], str(it["length"] or ""), "" if it["pose"] is None else str(it["pose"]),
+                  f"{hit['resolution']}: {tuple(hit['index'])}" if hit else "", str(len(it["refined"]) or ""))
+    console.print(t)
+    for w in report["warnings"]:
+        console.print(f"[yellow]warning:[/] {w}")
+    v = report["verdict"]
+    if v == "safe":
+        console.print(f"[bold green]SAFE[/] (proof: {report['proof']}) after {len(report['iterations'])} checks, "
+                      f"{report['refinements']} refinements, {report['seconds']:.2f} s")
+    elif v == "unsafe":
+        c = report["counterexample"]
+        vox = c["voxel"]
+        console.print(f"[bold red]UNSAFE[/]: collision at step {c['violating_step']} (length {c['length']}), "
+                      f"pose {c['pose']} of segment {c['segment']!r} at {c['position']} m")
+        if vox["index"] is not None:
+            console.print(f"  voxel {tuple(vox['index'])} at Max-resolution {vox['resolution']}, "
+                          f"box {vox['box'][0]} .. {vox['box'][1]} m")
+        console.print(f"  found after {len(report['iterations'])} checks, {report['refinements']} refinements, "
+                      f"{report['seconds']:.2f} s")
+    else:
+        console.print(f"[bold yellow]UNKNOWN[/]: {report['reason']}")
