@@ -1,0 +1,498 @@
+"""The SMV backends: emitter, runner faults, trace parser, discovery, installer.
+
+Real NuSMV runs wherever NuSMV is available (a skip otherwise, a failure under
+CI=true). Fault cases use real processes: small fake checker scripts that sleep,
+crash, exit 139 or print canned output. nuXmv is not available here: its paths
+run against hand-written fixtures through a fake ``nuXmv`` script.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+import stat
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import require_backend
+from corpus import CORPUS, counter_safe, counter_unsafe, input_unsafe, two_invariants_unsafe
+from voxcegar.backends import nusmv_install, smv_emit
+from voxcegar.backends.explicit import ExplicitBackend
+from voxcegar.backends.smv import NuSMVBackend, NuXmvBackend, binary_version
+from voxcegar.backends.smv_emit import emit
+from voxcegar.backends.smv_run import run_checker
+from voxcegar.backends.smv_trace import parse_output, to_trace
+from voxcegar.core.model import (And, Binary, BoolType, Case, Const, IntType, Lookup, Model, Not, Or, Var,
+                                 conj, disj)
+from voxcegar.core.result import BackendError, Proof, Verdict, replay
+
+FIX = Path(__file__).resolve().parent / "fixtures" / "smv"
+HOSTILE = ["x; INVARSPEC TRUE -- ", "seg\nINVARSPEC NAME p := FALSE;", "evil_segment_7", "TRUE : esac -- sneaky"]
+
+
+@pytest.fixture
+def nusmv():
+    return require_backend("nusmv")
+
+
+def fake_checker(tmp_path: Path, name: str, body: str, banner: str = "NuSMV 2.5.4") -> Path:
+    """An executable Python script standing in for a checker (a real process, not a mock)."""
+    p = tmp_path / name
+    p.write_text(f"#!{sys.executable}\nimport os, sys, time, signal\n"
+                 f"if '-h' in sys.argv:\n    print('*** This is {banner} (compiled on fake)')\n    sys.exit(1)\n"
+                 + body)
+    p.chmod(p.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
+    return p
+
+
+def both_agree(model: Model, nusmv_cls) -> None:
+    ref = ExplicitBackend().check(model)
+    got = nusmv_cls().check(model, timeout=120)
+    assert got.verdict is ref.verdict, (got.reason, ref.reason)
+    if ref.verdict is Verdict.UNSAFE:
+        assert got.trace.length == ref.trace.length
+        assert replay(model, got.trace).length == got.trace.length
+    else:
+        assert got.proof is Proof.BDD_FIXPOINT
+
+
+# ------------------------------------------------------------------ emitter
+
+
+def _hostile(model: Model) -> Model:
+    model.name = HOSTILE[0]
+    model.meta = {"segments": list(HOSTILE), "scenario": HOSTILE[1], "nested": {"k": HOSTILE[0]}}
+    return model
+
+
+def test_hostile_meta_never_emitted():
+    for _, build, _, _ in CORPUS:
+        text = emit(_hostile(build())).text
+        for s in HOSTILE:
+            assert s not in text
+        assert "INVARSPEC TRUE" not in text
+
+
+def test_hostile_meta_same_verdict(nusmv):
+    for build in (counter_unsafe, counter_safe, input_unsafe):
+        plain = nusmv().check(build().validate())
+        hostile = nusmv().check(_hostile(build()).validate())
+        assert hostile.verdict is plain.verdict
+        if plain.trace is not None:
+            assert hostile.trace.steps == plain.trace.steps
+
+
+def _check_cases(text: str) -> None:
+    """Every case ends with a TRUE branch; no '-' glued to an identifier."""
+    body = "\n".join(line for line in text.splitlines() if not line.startswith("--"))
+    stack: list[dict] = []
+    for m in re.finditer(r"\bcase\b|\besac\b|;", body):
+        tok = m.group(0)
+        if tok == "case":
+            stack.append({"at": m.end(), "last": ""})
+        elif tok == ";" and stack:
+            stack[-1]["last"] = body[stack[-1]["at"]:m.start()].strip()
+            stack[-1]["at"] = m.end()
+        elif tok == "esac":
+            top = stack.pop()
+            assert top["last"].startswith("TRUE :"), f"a case ends with {top['last']!r}"
+    assert not stack
+    assert not re.search(r"[A-Za-z0-9_)]-[^>-]|-[A-Za-z_]", body), "binary '-' without spaces"
+
+
+def test_text_shape_corpus():
+    for _, build, _, _ in CORPUS:
+        em = emit(build())
+        _check_cases(em.text)
+        names = re.findall(r"^\s+([A-Za-z_][A-Za-z0-9_]*) (?::|:=)", em.text, re.M)
+        assert all(re.match(r"^[vidchrp]_|^q_all$", n) for n in names), names
+
+
+def pose_model(P: int = 300, R: int = 2, seed: int = 0, blocked: int = 1) -> Model:
+    """A small copy of the encoder's shape: pose, probe offsets, run-length tables, boxes."""
+    rng = random.Random(seed)
+    pose = Var("pose")
+    cx = []
+    v = 20
+    for _ in range(P):
+        if rng.random() < 0.2:
+            v = max(0, min(60, v + rng.choice((-1, 1))))
+        cx.append(v)
+    cy = [10 + (i // 37) % 5 for i in range(P)]
+    ends = sorted(rng.sample(range(10, P - 1), 4))
+    nxt = Case(tuple((pose.eq(e), Const(rng.randrange(0, e))) for e in ends[:3]) +
+               ((pose.eq(P - 1), Const(P - 1)),), pose + 1)
+    boxes = []
+    for _ in range(blocked):
+        x0, y0 = rng.randrange(0, 60), rng.randrange(8, 16)
+        boxes.append(conj([Var("vx").ge(x0), Var("vx").le(x0 + 1), Var("vy").ge(y0), Var("vy").le(y0)]))
+    defines = {
+        "cx": Lookup(tuple(cx), pose, cx[0]), "cy": Lookup(tuple(cy), pose, cy[0]),
+        "vx": Var("cx") + Var("ox"), "vy": Var("cy") + Var("oy"),
+        "gx": Lookup(tuple((i - R) * (i - R) for i in range(2 * R + 1)), Var("ox") + R, 99),
+        "reach": (Var("gx") + Lookup(tuple((i - R) * (i - R) for i in range(2 * R + 1)), Var("oy") + R, 99)).le(R * R),
+        "solid": disj(boxes),
+    }
+    return Model("pose", {"pose": IntType(0, P - 1)}, inputs={"ox": IntType(-R, R), "oy": IntType(-R, R)},
+                 defines=defines, init={"pose": (Const(0),)}, next={"pose": (nxt, Case(((pose.eq(P - 1), pose),), pose + 1))},
+                 invariants={"no_collision": Not(And((Var("reach"), Var("solid"))))}).validate()
+
+
+def test_lookup_is_compact():
+    P = 1000
+    table = tuple(i // 9 for i in range(P))  # 112 runs
+    m = Model("t", {"p": IntType(0, P - 1)}, defines={"c": Lookup(table, Var("p"), 0)},
+              init={"p": (Const(0),)}, next={"p": (Case(((Var("p").eq(P - 1), Const(0)),), Var("p") + 1),)},
+              invariants={"ok": Var("c").le(200)}).validate()
+    text = emit(m).text
+    assert len(text) < 12_000
+    for case in re.findall(r"\(case .*?esac\)", text):
+        assert case.count(" : ") <= smv_emit.LOOKUP_FANOUT
+    _check_cases(text)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_pose_models_agree_with_explicit(nusmv, seed):
+    both_agree(pose_model(seed=seed, blocked=1 + seed * 3), nusmv)
+
+
+def test_lookup_defaults_and_negative_index(nusmv):
+    x = Var("x")
+    table = (5, 5, 5, 1, 1, 7, 7, 7, 7, 2)
+    m = Model("neg", {"x": IntType(-4, 13)}, init={"x": (Const(-4),)},
+              defines={"t": Lookup(table, x - 1, -3)},
+              next={"x": (Case(((x.eq(13), x),), x + 1),)},
+              invariants={"not_two": Var("t").ne(2), "not_m3_at_13": Not(And((x.eq(13), Var("t").eq(-3))))}).validate()
+    both_agree(m, nusmv)
+
+
+def test_huge_or_and_long_case(nusmv):
+    p, d = Var("p"), Var("d")
+    terms = [And((p.eq(i), d.eq((i * 7) % 5 - 2))) for i in range(0, 4000, 2)]
+    m = Model("big", {"p": IntType(0, 4000)}, inputs={"d": IntType(-2, 2)},
+              defines={"bad": Or(tuple(terms)), "jump": Case(tuple((p.eq(i), Const(i + 3)) for i in range(0, 600, 4)),
+                                                            p + 1)},
+              init={"p": (Const(0),)}, next={"p": (Case(((p.ge(3990), p),), Var("jump")),)},
+              invariants={"never": Not(And((Var("bad"), p.ge(3000))))}).validate()
+    text = emit(m).text
+    assert max(line.count("|") for line in text.splitlines()) <= smv_emit.CHUNK
+    both_agree(m, nusmv)
+
+
+def test_bool_int_coercion(nusmv):
+    f, x = Var("f"), Var("x")
+    m = Model("coerce", {"f": BoolType(), "x": IntType(0, 9)},
+              defines={"n": Binary("+", f, Const(1)), "b": Binary("=", f, Const(1))},
+              init={"f": (Const(0), Const(1)), "x": (Const(0),)},
+              next={"f": (Not(f),), "x": (Case(((x.lt(9), x + Var("n")),), x),)},
+              invariants={"ok": Or((x.ne(5), Not(Var("b"))))}).validate()
+    both_agree(m, nusmv)
+
+
+def test_reachable_out_of_range_is_an_error(nusmv):
+    x = Var("x")
+    m = Model("oor", {"x": IntType(0, 5)}, init={"x": (Const(0),)}, next={"x": (x + 1,)},
+              invariants={"ok": x.le(5)}).validate()
+    with pytest.raises(BackendError, match="outside 0..5"):
+        nusmv().check(m)
+
+
+def test_unreachable_out_of_range_is_fine(nusmv):
+    x = Var("x")
+    # x = 3..5 are unreachable; the successor 6 of 5 would be out of range (NuSMV alone refuses that)
+    m = Model("oor2", {"x": IntType(0, 5)}, init={"x": (Const(0),)},
+              next={"x": (Case(((x.eq(2), Const(0)),), x + 1),)}, invariants={"ok": x.ne(4)}).validate()
+    both_agree(m, nusmv)
+
+
+# ------------------------------------------------------------------ real encoder models
+
+
+def test_encoder_model_agrees(nusmv):
+    pytest.importorskip("voxcegar.core.encode")
+    from voxcegar.core import plugins
+    from voxcegar.core.abstraction import Abstraction
+    from voxcegar.core.encode import EnvView, build_model
+    from voxcegar.core.environment import load_grid, max_grid
+    from voxcegar.core.loop import prepare
+    from voxcegar.core.scenario import load_scenario
+    scen = Path(__file__).resolve().parents[1] / "examples" / "pick_and_place" / "collision.toml"
+    if not scen.exists():
+        pytest.skip("examples/pick_and_place/collision.toml is absent")
+    scenario = load_scenario(scen)
+    grid, _ = load_grid(scenario.environment)
+    grid, _ = max_grid(grid, 16, "test")
+    problem = prepare(scenario, grid)
+    for enc in ("boxes", "flat"):
+        view = EnvView(Abstraction(problem.grid, 4), problem.envelope)
+        model = build_model(problem.graph, problem.stencil, view, plugins.get_encoding(enc)())
+        both_agree(model, nusmv)
+
+
+# ------------------------------------------------------------------ runner faults
+
+
+def test_timeout_gives_unknown(tmp_path, monkeypatch):
+    fake = fake_checker(tmp_path, "NuSMV", "time.sleep(60)\n")
+    monkeypatch.setenv("VOXCEGAR_NUSMV", str(fake))
+    t0 = time.perf_counter()
+    res = NuSMVBackend().check(counter_unsafe(), timeout=1.0)
+    assert time.perf_counter() - t0 < 10
+    assert res.verdict is Verdict.UNKNOWN and "timeout" in res.reason
+
+
+def test_real_nusmv_timeout(nusmv):
+    # a model NuSMV needs well over a second for: a 2-input product with a long chain
+    a, b = Var("a"), Var("b")
+    n = 1 << 14
+    m = Model("slow", {"a": IntType(0, n - 1), "b": IntType(0, n - 1)},
+              init={"a": (Const(0),), "b": (Const(0),)},
+              next={"a": (Binary("mod", a + 1, Const(n)),), "b": (Binary("mod", b + a, Const(n)),)},
+              invariants={"ok": Binary("mod", a * 3 + b * 5, Const(7919)).ne(7918)}).validate()
+    res = nusmv().check(m, timeout=0.5)
+    assert res.verdict is Verdict.UNKNOWN and "timeout" in res.reason
+
+
+def test_exit_139_is_backend_error(tmp_path, monkeypatch):
+    fake = fake_checker(tmp_path, "NuSMV", "print('partial output before the crash')\nsys.exit(139)\n")
+    monkeypatch.setenv("VOXCEGAR_NUSMV", str(fake))
+    with pytest.raises(BackendError, match="exited with status 139") as exc:
+        NuSMVBackend().check(counter_unsafe())
+    assert "partial output before the crash" in str(exc.value)
+
+
+def test_killed_by_signal_is_backend_error(tmp_path, monkeypatch):
+    fake = fake_checker(tmp_path, "NuSMV", "sys.stdout.flush()\nos.kill(os.getpid(), signal.SIGSEGV)\n")
+    monkeypatch.setenv("VOXCEGAR_NUSMV", str(fake))
+    with pytest.raises(BackendError, match="signal 11"):
+        NuSMVBackend().check(counter_unsafe())
+
+
+def test_unparsable_output_is_backend_error(tmp_path, monkeypatch):
+    fake = fake_checker(tmp_path, "NuSMV", "print('hello, this is not a verdict')\n")
+    monkeypatch.setenv("VOXCEGAR_NUSMV", str(fake))
+    with pytest.raises(BackendError, match="expected one result") as exc:
+        NuSMVBackend().check(counter_unsafe())
+    assert "not a verdict" in str(exc.value)
+
+
+def test_stdin_is_dev_null_and_no_shell(tmp_path, monkeypatch):
+    fake = fake_checker(tmp_path, "NuSMV",
+                        "assert os.path.realpath('/proc/self/fd/0') == '/dev/null', os.path.realpath('/proc/self/fd/0')\n"
+                        "assert sys.argv[1:3] == ['-int', '-source'], sys.argv\n"
+                        "lines = open(sys.argv[3]).read().splitlines()\n"
+                        "assert lines[0] == 'set on_failure_script_quits 1', lines\n"
+                        "print('-- invariant x  is true')\n")
+    monkeypatch.setenv("VOXCEGAR_NUSMV", str(fake))
+    assert NuSMVBackend().check(counter_safe()).verdict is Verdict.SAFE
+
+
+def test_real_syntax_error_and_failed_command(nusmv):
+    path, _ = nusmv.find_binary()
+    with pytest.raises(BackendError, match="syntax error"):
+        run_checker(path, "MODULE main\nVAR x : 0..3;\nASSIGN next(x) := x + ;\n", ["go"])
+    with pytest.raises(BackendError, match="exited with status"):
+        run_checker(path, emit(counter_safe()).text, ["go", "check_invar -P p_no_such_property"])
+
+
+def test_keep_files(nusmv):
+    res = nusmv(keep_files=True).check(counter_unsafe())
+    d = Path(res.stats["files"])
+    try:
+        assert (d / "model.smv").read_text() == emit(counter_unsafe()).text
+        assert (d / "stdout.txt").exists()
+    finally:
+        import shutil
+        shutil.rmtree(d)
+    res = nusmv().check(counter_unsafe())
+    assert "files" not in res.stats
+    assert res.stats["model_bytes"] > 0 and res.stats["peak_memory_mb"] > 0 and res.stats["checker_seconds"] > 0
+
+
+# ------------------------------------------------------------------ trace parser
+
+
+def test_parse_real_ivar_loop_fixture():
+    results, traces = parse_output((FIX / "nusmv_ivar_loop.out").read_text())
+    assert [r.status for r in results] == ["false", "false"]
+    t1, t2 = results[0].trace, results[1].trace
+    assert [s["v_x"] for s in t1.states] == ["0", "1", "2"]
+    assert all(s["v_b"] == "FALSE" for s in t1.states)        # carried forward
+    assert t1.inputs[1] == {"i_d": "1"} and t1.inputs[2] == {"i_d": "1"}  # empty block = unchanged
+    assert t2.loop_start == 4 and len(t2.states) == 6
+    assert traces[1].states == t1.states                        # show_traces -v prints the same trace
+    m = Model("ivar", {"x": IntType(0, 3), "b": BoolType()}, inputs={"d": IntType(0, 1)},
+              init={"x": (Const(0),), "b": (Const(False),)},
+              next={"x": (Case(((Var("x").lt(3), Var("x") + Var("d")),), Const(0)),), "b": (Var("b"),)},
+              invariants={"a": Var("x").lt(2)}).validate()
+    tr = to_trace(t1, m, {"v_x": "x", "v_b": "b"}, {"i_d": "d"}, "a")
+    assert [s["x"] for s in tr.steps] == [0, 1, 2] and [s["d"] for s in tr.steps] == [1, 1, 0]
+    assert replay(m, tr).length == 3
+
+
+@pytest.mark.parametrize("name,build", [("input_unsafe", input_unsafe),
+                                        ("two_invariants_unsafe", two_invariants_unsafe)])
+def test_parse_real_emitted_fixture(name, build):
+    model = build().validate()
+    em = emit(model)
+    assert em.text == (FIX / f"{name}.smv").read_text(), "emitter output changed: recapture the fixture"
+    results, _ = parse_output((FIX / f"nusmv_{name}.out").read_text())
+    assert len(results) == 1 and results[0].status == "false"
+    tr = to_trace(results[0].trace, model, em.state, em.inputs, next(iter(model.invariants)))
+    bad = [n for n, e in model.invariants.items()
+           if not bool(__import__("voxcegar.core.model", fromlist=["evaluate"]).evaluate(
+               e, {k: np.int64(v) for k, v in tr.steps[-1].items()}, model))]
+    tr.invariant = bad[0]
+    assert replay(model, tr).length == tr.length
+
+
+def test_parse_real_true_fixture():
+    results, _ = parse_output((FIX / "nusmv_counter_safe.out").read_text())
+    assert [r.status for r in results] == ["true"]
+
+
+def test_parse_nuxmv_fixtures():
+    results, _ = parse_output((FIX / "nuxmv_ic3_counter_unsafe.out").read_text())
+    assert len(results) == 1 and [s["v_x"] for s in results[0].trace.states] == [str(i) for i in range(8)]
+    results, _ = parse_output((FIX / "nuxmv_ic3_input_unsafe.out").read_text())
+    t = results[0].trace
+    assert [s["i_d"] for s in t.states] == ["1", "-2", "-2", "-2", "0", "2"]
+    assert all(b == {} for b in t.inputs)
+    assert parse_output((FIX / "nuxmv_bmc_no_bound.out").read_text())[0][0].bound == 30
+    assert parse_output((FIX / "nuxmv_unknown.out").read_text())[0][0].status == "unknown"
+    assert parse_output((FIX / "nuxmv_ic3_true.out").read_text())[0][0].status == "true"
+
+
+# ------------------------------------------------------------------ nuXmv through a fake binary
+
+
+def _fake_nuxmv(tmp_path: Path, fixture: str) -> Path:
+    return fake_checker(tmp_path, "nuXmv",
+                        "cmds = open(sys.argv[3]).read()\n"
+                        "open(os.environ['FAKE_LOG'], 'w').write(cmds)\n"
+                        f"print(open({str(FIX / fixture)!r}).read())\n", banner="nuXmv 2.0.0")
+
+
+@pytest.mark.parametrize("engine,fixture,build,verdict,needle", [
+    ("ic3", "nuxmv_ic3_counter_unsafe.out", counter_unsafe, Verdict.UNSAFE, "check_invar_ic3 -P q_all"),
+    ("ic3", "nuxmv_ic3_input_unsafe.out", input_unsafe, Verdict.UNSAFE, "build_boolean_model"),
+    ("ic3", "nuxmv_ic3_true.out", counter_safe, Verdict.SAFE, "check_invar_ic3"),
+    ("bdd", "nuxmv_ic3_true.out", counter_safe, Verdict.SAFE, "check_invar -P q_all"),
+    ("bmc", "nuxmv_ic3_true.out", counter_safe, Verdict.UNKNOWN, "check_invar_bmc"),
+    ("bmc", "nuxmv_bmc_no_bound.out", counter_safe, Verdict.UNKNOWN, "-k 30"),
+    ("ic3", "nuxmv_unknown.out", counter_safe, Verdict.UNKNOWN, "check_invar_ic3"),
+])
+def test_nuxmv_on_fixtures(tmp_path, monkeypatch, engine, fixture, build, verdict, needle):
+    monkeypatch.setenv("VOXCEGAR_NUXMV", str(_fake_nuxmv(tmp_path, fixture)))
+    monkeypatch.setenv("FAKE_LOG", str(tmp_path / "cmds"))
+    ok, detail = NuXmvBackend.availability()
+    assert ok and "nuXmv 2.0.0" in detail
+    model = build().validate()
+    res = NuXmvBackend(engine=engine).check(model)
+    assert res.verdict is verdict
+    assert needle in (tmp_path / "cmds").read_text()
+    if verdict is Verdict.SAFE:
+        assert res.proof is (Proof.IC3 if engine == "ic3" else Proof.BDD_FIXPOINT)
+    if verdict is Verdict.UNSAFE:
+        assert replay(model, res.trace).length == res.trace.length
+
+
+def test_nuxmv_bad_engine():
+    with pytest.raises(ValueError, match="engine"):
+        NuXmvBackend(engine="sat")
+
+
+# ------------------------------------------------------------------ discovery
+
+
+def test_discovery_env_var(tmp_path, monkeypatch):
+    fake = fake_checker(tmp_path, "mychecker", "")
+    monkeypatch.setenv("VOXCEGAR_NUSMV", str(fake))
+    ok, detail = NuSMVBackend.availability()
+    assert ok and str(fake) in detail and "NuSMV 2.5.4" in detail and "VOXCEGAR_NUSMV" in detail
+    monkeypatch.setenv("VOXCEGAR_NUSMV", str(tmp_path / "missing"))
+    ok, detail = NuSMVBackend.availability()
+    assert not ok and "VOXCEGAR_NUSMV" in detail and "not an executable" in detail
+
+
+def test_discovery_path_then_install_location(tmp_path, monkeypatch):
+    monkeypatch.delenv("VOXCEGAR_NUSMV", raising=False)
+    bindir = tmp_path / "path"
+    bindir.mkdir()
+    fake_checker(bindir, "NuSMV", "")
+    home = tmp_path / "home"
+    monkeypatch.setenv("VOXCEGAR_HOME", str(home))
+    monkeypatch.setenv("PATH", str(bindir))
+    assert NuSMVBackend.find_binary() == (str(bindir / "NuSMV"), "PATH")
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    path, why = NuSMVBackend.find_binary()
+    assert path is None and "voxcegar install nusmv" in why and str(home) in why
+    (home / "bin").mkdir(parents=True)
+    fake_checker(home / "bin", "NuSMV", "")
+    assert NuSMVBackend.find_binary() == (str(home / "bin" / "NuSMV"), "install location")
+    assert NuSMVBackend.availability()[0]
+
+
+def test_discovery_nuxmv(tmp_path, monkeypatch):
+    monkeypatch.delenv("VOXCEGAR_NUXMV", raising=False)
+    bindir = tmp_path / "path"
+    bindir.mkdir()
+    monkeypatch.setenv("PATH", str(bindir))
+    assert not NuXmvBackend.availability()[0]
+    fake_checker(bindir, "nuxmv", "", banner="nuXmv 2.0.0")
+    ok, detail = NuXmvBackend.availability()
+    assert ok and "nuxmv" in detail
+    monkeypatch.setenv("VOXCEGAR_NUXMV", str(fake_checker(tmp_path, "NuSMV", "")))
+    ok, detail = NuXmvBackend.availability()
+    assert not ok and "not nuXmv" in detail
+
+
+def test_version_of_real_binary(nusmv):
+    path, _ = nusmv.find_binary()
+    assert binary_version(path) == (True, "NuSMV 2.5.4")
+
+
+# ------------------------------------------------------------------ installer
+
+
+def test_install_idempotent(tmp_path):
+    home = tmp_path / "home"
+    (home / "bin").mkdir(parents=True)
+    fake_checker(home / "bin", "NuSMV", "")
+    said: list[str] = []
+    t0 = time.perf_counter()
+    assert nusmv_install.install_nusmv(home=home, progress=said.append) == home / "bin" / "NuSMV"
+    assert time.perf_counter() - t0 < 0.5
+    assert said == [f"NuSMV already installed at {home / 'bin' / 'NuSMV'}"]
+    assert not (home / "cache").exists()  # nothing fetched, nothing built
+
+
+def test_install_real_second_call_is_fast(nusmv):
+    path, how = nusmv.find_binary()
+    if how != "install location":
+        pytest.skip(f"NuSMV found via {how}, not the install location")
+    t0 = time.perf_counter()
+    assert str(nusmv_install.install_nusmv(progress=lambda m: None)) == path
+    assert time.perf_counter() - t0 < 0.5
+
+
+def test_install_reports_missing_tools(tmp_path, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    with pytest.raises(nusmv_install.InstallError) as exc:
+        nusmv_install.install_nusmv(home=tmp_path / "home", progress=lambda m: None)
+    msg = str(exc.value)
+    for tool in ("gcc", "make", "bison", "flex"):
+        assert tool in msg
+    assert "apt-get install bison flex" in msg
+
+
+def test_install_default_home(monkeypatch, tmp_path):
+    monkeypatch.setenv("VOXCEGAR_HOME", str(tmp_path))
+    assert nusmv_install.installed_binary() == tmp_path / "bin" / "NuSMV"
+    monkeypatch.delenv("VOXCEGAR_HOME")
+    assert nusmv_install.installed_binary() == Path.home() / ".cache" / "voxcegar" / "bin" / "NuSMV"
