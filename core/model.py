@@ -463,11 +463,11 @@ def bounds(e: Expr, model: Model, _memo: "dict[str, tuple[int, int]] | None" = N
             if x.op == "*":
                 p = (a * d, a * f, c * d, c * f)
                 return min(p), max(p)
-            k = abs(int(x.right.value))  # type: ignore[union-attr]
-            if x.op == "/":
-                m = max(abs(a), abs(c)) // k
-                return (-m if a < 0 else 0), (m if c > 0 else 0)
-            m = k - 1
+            k = int(x.right.value)  # type: ignore[union-attr]
+            if x.op == "/":  # truncating division is monotone in the dividend
+                q = (int(_truncdiv(a, k)), int(_truncdiv(c, k)))
+                return min(q), max(q)
+            m = abs(k) - 1
             return (-m if a < 0 else 0), (m if c > 0 else 0)
         if isinstance(x, (Not, And, Or)):
             return 0, 1

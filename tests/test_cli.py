@@ -1,0 +1,115 @@
+"""The command line as a user meets it: exit codes, reports, one-line errors."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import EXAMPLES
+
+PP = EXAMPLES / "pick_and_place"
+EXE = Path(sys.executable).parent / "voxcegar"
+
+
+def cli(*args, cwd=None, timeout=300):
+    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
+    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+def one_line_error(p):
+    err = p.stderr.strip().splitlines()
+    assert "Traceback" not in p.stderr
+    assert len([l for l in err if not l.startswith("voxcegar: warning")]) == 1, p.stderr
+    return err[-1]
+
+
+def test_verify_collision_unsafe_with_json(tmp_path):
+    out = tmp_path / "report.json"
+    p = cli("verify", PP / "collision.toml", "--backend", "explicit", "--base", 4, "--max", 128, "--json", out)
+    assert p.returncode == 1, p.stderr
+    assert "UNSAFE" in p.stdout and "to_place_large" in p.stdout
+    r = json.loads(out.read_text())
+    for key in ("verdict", "backend", "base", "max", "proof", "counterexample", "iterations", "refinements",
+                "seconds"):
+        assert key in r
+    assert r["verdict"] == "unsafe" and r["backend"] == "explicit" and (r["base"], r["max"]) == (4, 128)
+    c = r["counterexample"]
+    assert c["length"] == len(c["steps"]) and c["voxel"]["resolution"] == 128
+    assert set(c["steps"][0]) == {"pose", "segment", "position"}
+    lo, hi = c["voxel"]["box"]
+    assert all(h > l for l, h in zip(lo, hi))
+    assert r["refinements"] == sum(len(it["refined"]) for it in r["iterations"])
+    assert len(r["iterations"]) == r["refinements"] + 1
+
+
+def test_verify_safe_exit_zero_and_quiet(tmp_path):
+    p = cli("verify", PP / "safe.toml", "--quiet", "--json", tmp_path / "r.json")
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "SAFE (proof: complete)"
+    assert json.loads((tmp_path / "r.json").read_text())["counterexample"] is None
+
+
+def test_timeout_is_unknown_with_reason(tmp_path):
+    p = cli("verify", PP / "collision.toml", "--max", 128, "--base", 2, "--timeout", "0.000001", "--quiet",
+            "--json", tmp_path / "r.json")
+    assert p.returncode == 2
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert r["verdict"] == "unknown" and "timeout" in r["reason"] and r["counterexample"] is None
+
+
+def test_state_limit_is_unknown():
+    p = cli("verify", PP / "collision.toml", "--max", 16, "--base", 16, "-o", "state_limit=10", "--quiet")
+    assert p.returncode == 2 and "state limit" in p.stdout
+
+
+@pytest.mark.parametrize("args,code,needle", [
+    (["verify", "nope.toml"], 3, "nope.toml"),
+    (["verify", PP / "collision.toml", "--base", 3], 3, "verify.base"),
+    (["verify", PP / "collision.toml", "--max", 512], 3, "max = 512"),
+    (["verify", PP / "collision.toml", "--base", 256, "--max", 128], 3, "verify.base"),
+    (["verify", PP / "collision.toml", "--backend", "nosuch"], 4, "nosuch"),
+    (["verify", PP / "collision.toml", "--refine", "nosuch"], 4, "nosuch"),
+    (["verify", PP / "collision.toml", "--encoding", "nosuch"], 4, "nosuch"),
+    (["verify", PP / "collision.toml", "-o", "bogus=1"], 4, "bogus"),
+    (["verify", PP / "collision.toml", "--bogus-flag"], 3, "bogus-flag"),
+    (["info", "missing.binvox"], 3, "missing.binvox"),
+])
+def test_bad_input_one_line_error_and_code(args, code, needle):
+    p = cli(*args)
+    assert p.returncode == code, (p.returncode, p.stderr)
+    assert needle in p.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in p.stderr and "UNSAFE" not in p.stdout and "SAFE" not in p.stdout
+
+
+def test_bad_scenario_value_names_file_key_value(tmp_path):
+    s = (PP / "collision.toml").read_text().replace("radius = 0.04", "radius = -1.0")
+    f = tmp_path / "bad.toml"
+    f.write_text(s.replace('binvox = "cell.binvox"', f'binvox = "{PP / "cell.binvox"}"'))
+    p = cli("verify", f)
+    assert p.returncode == 3
+    line = one_line_error(p)
+    assert "bad.toml" in line and "robot.radius" in line and "-1.0" in line
+
+
+def test_corrupt_binvox_is_an_input_error(tmp_path):
+    (tmp_path / "bad.binvox").write_bytes(b"#binvox 1\ndim 4 4 4\ntranslate 0 0 0\nscale 1\ndata\n\x00")
+    p = cli("info", tmp_path / "bad.binvox")
+    assert p.returncode == 3 and "bad.binvox" in one_line_error(p)
+
+
+def test_info_reports_the_frame(shared_data, tmp_path):
+    p = cli("info", shared_data / "binvox" / "chair.binvox", "--json", tmp_path / "i.json")
+    assert p.returncode == 0, p.stderr
+    facts = json.loads((tmp_path / "i.json").read_text())
+    assert facts["resolution"] == 32 and facts["solid"] == 1002 and facts["translate"] == [0.0, 0.0, 0.0]
+    assert facts["scale"] == pytest.approx(41.133) and facts["voxel_size"] == pytest.approx(41.133 / 32)
+
+
+def test_plugins_lists_backends_with_availability():
+    p = cli("plugins")
+    assert p.returncode == 0
+    for name in ("explicit", "nusmv", "nuxmv", "bmc", "single", "boxes", "table", "flat"):
+        assert name in p.stdout
