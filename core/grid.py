@@ -90,8 +90,24 @@ def or_pool(occ: np.ndarray, factor: int) -> np.ndarray:
         return occ
     if n % factor:
         raise GridError(f"cannot pool resolution {n} by {factor}")
+    if not is_pow2(factor):
+        m = n // factor
+        return occ.reshape(m, factor, m, factor, m, factor).any(axis=(1, 3, 5))
+    # halve one axis at a time, slab by slab along x: every temporary is a small slab, so the
+    # peak stays near the output's size and no slow multi-axis reduction runs
     m = n // factor
-    return occ.reshape(m, factor, m, factor, m, factor).any(axis=(1, 3, 5))
+    out = np.empty((m, m, m), dtype=bool)
+    rows = max(1, (1 << 24) // (n * n)) * factor  # input planes per slab (~16 MB)
+    for i in range(0, n, rows):
+        slab = occ[i:i + rows]
+        f = factor
+        while f > 1:
+            slab = slab[0::2] | slab[1::2]
+            slab = slab[:, 0::2] | slab[:, 1::2]
+            slab = slab[:, :, 0::2] | slab[:, :, 1::2]
+            f //= 2
+        out[i // factor:i // factor + len(slab)] = slab
+    return out
 
 
 def reduce_to(grid: VoxelGrid, max_res: int) -> VoxelGrid:
