@@ -231,16 +231,18 @@ def _info(args: argparse.Namespace) -> int:
         raise GridError(f"{path}: no such file")
     if path.suffix.lower() == ".npy":
         import numpy as np
-        from .grid import pad_to_pow2
+        from .grid import next_pow2
         try:
             arr = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as exc:
             raise GridError(f"{path}: cannot read as .npy: {exc}") from None
-        facts = {"file": str(path), "format": "npy", "shape": list(arr.shape),
-                 "resolution": int(pad_to_pow2(np.zeros((1, 1, 1), bool)).shape[0]) if arr.ndim != 3 else
-                 int(max(arr.shape)), "solid": int(np.count_nonzero(arr)),
-                 "translate": None, "scale": None, "voxel_size": None,
-                 "note": "a .npy file carries no frame; the scenario gives translate and voxel_size"}
+        if arr.ndim != 3:
+            raise GridError(f"{path}: must be a 3-d array, got shape {arr.shape}")
+        side = next_pow2(max(arr.shape))
+        facts = {"file": str(path), "format": "npy", "shape": list(arr.shape), "resolution": side,
+                 "solid": int(np.count_nonzero(arr)), "translate": None, "scale": None, "voxel_size": None,
+                 "note": "a .npy file carries no frame: the scenario gives translate and voxel_size"
+                         + ("" if list(arr.shape) == [side] * 3 else f"; padded to {side}^3 when used")}
     else:
         grid, note = read_binvox(path)
         facts = {"file": str(path), "format": "binvox", "resolution": grid.resolution, "solid": grid.solid,

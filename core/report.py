@@ -69,9 +69,10 @@ def _jsonable(x: Any) -> Any:
 
 def render(report: dict[str, Any], console: Any) -> None:
     """Iterations table and verdict, for a person at a terminal (rich Console)."""
+    from rich.markup import escape
     from rich.table import Table
 
-    t = Table(title=f"{report['name']}: {report['backend']}, base {report['base']}, max {report['max']}, "
+    t = Table(title=f"{escape(report['name'])}: {report['backend']}, base {report['base']}, max {report['max']}, "
                     f"refine {report['refine']}, encoding {report['encoding']}")
     for col in ("#", "leaves", "in model", "check s", "result", "length", "pose", "hit voxel (res: index)",
                 "refined"):
@@ -83,7 +84,7 @@ def render(report: dict[str, Any], console: Any) -> None:
                   f"{hit['resolution']}: {tuple(hit['index'])}" if hit else "", str(len(it["refined"]) or ""))
     console.print(t)
     for w in report["warnings"]:
-        console.print(f"[yellow]warning:[/] {w}")
+        console.print(f"[yellow]warning:[/] {escape(w)}")
     v = report["verdict"]
     if v == "safe":
         console.print(f"[bold green]SAFE[/] (proof: {report['proof']}) after {len(report['iterations'])} checks, "
@@ -92,11 +93,11 @@ def render(report: dict[str, Any], console: Any) -> None:
         c = report["counterexample"]
         vox = c["voxel"]
         console.print(f"[bold red]UNSAFE[/]: collision at step {c['violating_step']} (length {c['length']}), "
-                      f"pose {c['pose']} of segment {c['segment']!r} at {c['position']} m")
+                      f"pose {c['pose']} of segment {escape(repr(c['segment']))} at {c['position']} m")
         if vox["index"] is not None:
             console.print(f"  voxel {tuple(vox['index'])} at Max-resolution {vox['resolution']}, "
                           f"box {vox['box'][0]} .. {vox['box'][1]} m")
         console.print(f"  found after {len(report['iterations'])} checks, {report['refinements']} refinements, "
                       f"{report['seconds']:.2f} s")
     else:
-        console.print(f"[bold yellow]UNKNOWN[/]: {report['reason']}")
+        console.print(f"[bold yellow]UNKNOWN[/]: {escape(str(report['reason']))}")
