@@ -17,7 +17,7 @@ import numpy as np
 
 from voxcegar.core.backend import Backend
 from voxcegar.core.hookspecs import hookimpl
-from voxcegar.core.model import BoolType, EnumType, Expr, IntType, Model, evaluate, free_names
+from voxcegar.core.model import BoolType, EnumType, IntType, Model, evaluate, reads
 from voxcegar.core.result import CheckResult, ProgressFn, Proof, Trace, Verdict
 
 # elements evaluated at once: bounds memory of the broadcast (states x inputs) arrays
@@ -31,23 +31,6 @@ def _domain(t: Any) -> np.ndarray:
         return np.array([0, 1], dtype=np.int64)
     assert isinstance(t, EnumType)
     return np.arange(len(t.values), dtype=np.int64)
-
-
-def _support(model: Model, exprs: list[Expr]) -> set[str]:
-    """State variables and inputs that ``exprs`` read, through defines."""
-    seen: set[str] = set()
-    out: set[str] = set()
-    stack = [n for e in exprs for n in free_names(e)]
-    while stack:
-        n = stack.pop()
-        if n in seen:
-            continue
-        seen.add(n)
-        if n in model.defines:
-            stack.extend(free_names(model.defines[n]))
-        else:
-            out.add(n)
-    return out
 
 
 class _InputGrid:
@@ -153,8 +136,9 @@ class ExplicitBackend(Backend):
             return {v: (keys // stride[i]) % radix[i] + lo[i] for i, v in enumerate(svars)}
 
         next_exprs = [e for o in model.next.values() for e in o]
-        next_inputs = sorted(_support(model, next_exprs) & set(model.inputs))
-        inv_inputs = sorted(_support(model, list(model.invariants.values())) & set(model.inputs))
+        next_vars, next_defines = reads(model, next_exprs)
+        next_inputs = sorted(next_vars & set(model.inputs))
+        inv_inputs = sorted(reads(model, list(model.invariants.values()))[0] & set(model.inputs))
         for names in (next_inputs, inv_inputs):
             n = int(np.prod([model.inputs[x].size() for x in names] or [1]))
             if n > self.opts["input_limit"]:
@@ -164,7 +148,7 @@ class ExplicitBackend(Backend):
 
         key = (tuple(model.state.items()), tuple((n, model.inputs[n]) for n in next_inputs),
                tuple(model.init.items()), tuple(model.next.items()),
-               tuple((d, model.defines[d]) for d in sorted(_defines_read(model, next_exprs))))
+               tuple((d, model.defines[d]) for d in sorted(next_defines)))
         reach = self._cache.get(key)
         reused = reach is not None
         if reach is None:
@@ -291,18 +275,6 @@ class ExplicitBackend(Backend):
         return CheckResult(Verdict.UNSAFE, self.name, trace=Trace(steps, violated),
                            seconds=time.perf_counter() - t0,
                            stats={"states": explored, "depth": depth, "reused_exploration": reused})
-
-
-def _defines_read(model: Model, exprs: list[Expr]) -> set[str]:
-    """Defines that ``exprs`` read, transitively."""
-    out: set[str] = set()
-    stack = [n for e in exprs for n in free_names(e)]
-    while stack:
-        n = stack.pop()
-        if n in model.defines and n not in out:
-            out.add(n)
-            stack.extend(free_names(model.defines[n]))
-    return out
 
 
 @hookimpl

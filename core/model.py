@@ -253,6 +253,22 @@ def free_names(e: Expr) -> set[str]:
     return out
 
 
+def reads(model: "Model", exprs: "list[Expr] | tuple[Expr, ...]") -> tuple[set[str], set[str]]:
+    """(state variables and inputs, defines) that ``exprs`` read, through defines transitively."""
+    variables: set[str] = set()
+    defines: set[str] = set()
+    stack = [n for e in exprs for n in free_names(e)]
+    while stack:
+        n = stack.pop()
+        if n in model.defines:
+            if n not in defines:
+                defines.add(n)
+                stack.extend(free_names(model.defines[n]))
+        else:
+            variables.add(n)
+    return variables, defines
+
+
 # ---------------------------------------------------------------- the model
 
 
