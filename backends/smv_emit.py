@@ -22,11 +22,14 @@ What the text looks like, and why:
   checked property ``q_all``: a reachable out-of-range successor then shows up as
   a counterexample that no IR invariant explains, which the backend reports as a
   model error. Unreachable states cannot change the answer.
-* Size: ``Lookup`` tables become a search tree over runs of equal values (each
-  node a small ``case`` of ``idx <= end`` conditions, split into helper DEFINEs),
-  long ``&``/``|`` chains and long ``case`` s are split into helper DEFINEs of at
-  most :data:`CHUNK` terms, so no expression gets near the sizes that hurt NuSMV
-  (a flat 5 000-branch case, a 60 000-term chain).
+* Size and depth: ``Lookup`` tables become a search tree over runs of equal
+  values (each node a small ``case`` of ``idx <= end`` conditions, split into
+  helper DEFINEs); long ``&``/``|`` chains become trees of helper DEFINEs of at
+  most :data:`CHUNK` terms; a long ``case`` becomes a tree of groups (each with
+  "one of my conditions holds" and "my value then"), not a chain, because NuSMV
+  flattens defines recursively and a chain of 4 000 helpers overflows its stack
+  just as a flat 60 000-term chain does. No expression gets near the sizes that
+  hurt (a flat 5 000-branch case took 4.7 s, 20 000 took 124 s).
 """
 
 from __future__ import annotations
@@ -192,19 +195,36 @@ class _Emitter:
         hit = self.memo.get(id(e))
         if hit is not None:
             return hit[1]
-        branches = list(e.branches)
-        tail = self.as_(e.default, want)
-        # build from the end: each group of CHUNK branches falls through to the next group
-        groups = [branches[i:i + CHUNK] for i in range(0, len(branches), CHUNK)] or [[]]
-        for gi in range(len(groups) - 1, -1, -1):
-            body = "".join(f"{self.as_(c, BOOL)} : {self.as_(v, want)}; " for c, v in groups[gi])
-            text = f"(case {body}TRUE : {tail}; esac)"
-            tail = self.helper(text) if gi > 0 else text
-        if len(branches) > CHUNK:
-            name = self.helper(tail)
-            self.memo[id(e)] = (e, name)
-            return name
-        return tail
+        branches = [(self.as_(c, BOOL), self.as_(v, want)) for c, v in e.branches]
+        default = self.as_(e.default, want)
+        if len(branches) <= CHUNK:
+            body = "".join(f"{c} : {v}; " for c, v in branches)
+            return f"(case {body}TRUE : {default}; esac)"
+        # A long first-match case as a tree of depth O(log n), not a chain (a chain of helper
+        # defines is as deep for NuSMV's recursive flattener as one flat case): each node has
+        # ``any`` (one of its conditions holds) and ``val`` (its value when ``any`` holds).
+        nodes: list[tuple[str, str]] = []
+        for i in range(0, len(branches), CHUNK):
+            g = branches[i:i + CHUNK]
+            anyc = self.helper("(" + " | ".join(c for c, _ in g) + ")") if len(g) > 1 else g[0][0]
+            body = "".join(f"{c} : {v}; " for c, v in g[:-1])
+            val = self.helper(f"(case {body}TRUE : {g[-1][1]}; esac)") if len(g) > 1 else g[0][1]
+            nodes.append((anyc, val))
+        while len(nodes) > LOOKUP_FANOUT:
+            up = []
+            for i in range(0, len(nodes), LOOKUP_FANOUT):
+                g = nodes[i:i + LOOKUP_FANOUT]
+                if len(g) == 1:
+                    up.append(g[0])
+                    continue
+                anyc = self.helper("(" + " | ".join(a for a, _ in g) + ")")
+                body = "".join(f"{a} : {v}; " for a, v in g[:-1])
+                up.append((anyc, self.helper(f"(case {body}TRUE : {g[-1][1]}; esac)")))
+            nodes = up
+        body = "".join(f"{a} : {v}; " for a, v in nodes)
+        name = self.helper(f"(case {body}TRUE : {default}; esac)")
+        self.memo[id(e)] = (e, name)
+        return name
 
     def lookup(self, e: Lookup) -> str:
         hit = self.memo.get(id(e))

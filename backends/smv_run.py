@@ -59,8 +59,17 @@ def script(commands: Sequence[str]) -> str:
     return "\n".join(["set on_failure_script_quits 1", *commands, "quit"]) + "\n"
 
 
+#: stack for the checker: NuSMV flattens and type-checks recursively, and the default
+#: 8 MB is small for models with deep (if balanced) define trees
+STACK_BYTES = 1 << 30
+
+
 def _limit(memory_mb: int):  # pragma: no cover - runs in the child
     def apply() -> None:
+        soft, hard = resource.getrlimit(resource.RLIMIT_STACK)
+        want = STACK_BYTES if hard == resource.RLIM_INFINITY else min(STACK_BYTES, hard)
+        if soft != resource.RLIM_INFINITY and soft < want:
+            resource.setrlimit(resource.RLIMIT_STACK, (want, hard))
         if memory_mb > 0:
             b = memory_mb * 1024 * 1024
             resource.setrlimit(resource.RLIMIT_AS, (b, b))
@@ -85,7 +94,7 @@ def run_checker(binary: str, model_text: str, commands: Sequence[str], *,
         with open(out_path, "wb") as out, open(err_path, "wb") as err:
             try:
                 proc = subprocess.Popen(argv, cwd=work, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
-                                        start_new_session=True, preexec_fn=_limit(memory_mb) if memory_mb else None)
+                                        start_new_session=True, preexec_fn=_limit(memory_mb))
             except OSError as exc:
                 raise BackendError(f"cannot run {binary}: {exc}") from None
             timed_out = False
@@ -103,9 +112,10 @@ def run_checker(binary: str, model_text: str, commands: Sequence[str], *,
         stderr = err_path.read_text(encoding="utf-8", errors="replace")
         peak = int(usage.ru_maxrss)
         code = proc.returncode
+        said = (stdout[-4000:] + stderr[-4000:]).lower()
         oom = bool(memory_mb) and not timed_out and code != 0 and (
-            "out of memory" in (stdout + stderr).lower() or "cannot allocate" in (stdout + stderr).lower()
-            or code < 0 or peak * 1024 >= 0.8 * memory_mb * 1024 * 1024)
+            "out of memory" in said or "cannot allocate" in said or "memory exhausted" in said
+            or peak * 1024 >= 0.8 * memory_mb * 1024 * 1024)
         res = RunOutput(stdout, stderr, None if timed_out else code, seconds, peak, timed_out, oom,
                         work if keep_files else None)
         if not timed_out and not oom and code != 0:

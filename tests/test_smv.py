@@ -172,16 +172,42 @@ def test_lookup_defaults_and_negative_index(nusmv):
 
 
 def test_huge_or_and_long_case(nusmv):
-    p, d = Var("p"), Var("d")
-    terms = [And((p.eq(i), d.eq((i * 7) % 5 - 2))) for i in range(0, 4000, 2)]
-    m = Model("big", {"p": IntType(0, 4000)}, inputs={"d": IntType(-2, 2)},
-              defines={"bad": Or(tuple(terms)), "jump": Case(tuple((p.eq(i), Const(i + 3)) for i in range(0, 600, 4)),
-                                                            p + 1)},
-              init={"p": (Const(0),)}, next={"p": (Case(((p.ge(3990), p),), Var("jump")),)},
-              invariants={"never": Not(And((Var("bad"), p.ge(3000))))}).validate()
+    p, d, e = Var("p"), Var("d"), Var("e")
+    terms = [And((p.eq(i % 40), d.eq((i * 7) % 61), e.eq(i % 59))) for i in range(0, 4000, 2)]
+    m = Model("big", {"p": IntType(0, 40)}, inputs={"d": IntType(0, 60), "e": IntType(0, 60)},
+              defines={"bad": Or(tuple(terms)), "jump": Case(tuple((p.eq(i), Const(i + 3)) for i in range(0, 36)) +
+                                                            tuple((p.eq(i % 30), p) for i in range(120)), p + 1)},
+              init={"p": (Const(0),)}, next={"p": (Case(((p.ge(37), p),), Var("jump")),)},
+              invariants={"never": Not(And((Var("bad"), p.ge(30))))}).validate()
     text = emit(m).text
     assert max(line.count("|") for line in text.splitlines()) <= smv_emit.CHUNK
     both_agree(m, nusmv)
+
+
+def test_long_case_is_a_shallow_tree(nusmv):
+    # 4 100 first-match branches (overlapping conditions: order matters); a chain of helper
+    # defines this long would be as deep for NuSMV's flattener as a flat case
+    p, a = Var("p"), Var("a")
+    n = 4100
+    branches = tuple((a.le(i), Const(i % 7)) for i in range(0, n))
+    m = Model("longcase", {"p": IntType(0, 3)}, inputs={"a": IntType(0, n)},
+              defines={"v": Case(branches, Const(9))},
+              init={"p": (Const(0),)}, next={"p": (Case(((p.eq(3), p),), p + 1),)},
+              invariants={"not_nine": Or((Var("v").ne(9), p.lt(2)))}).validate()
+    text = emit(m).text
+    assert max(len(line) for line in text.splitlines()) < 5000
+    both_agree(m, nusmv)
+
+
+def test_next_reads_input(nusmv):
+    # p += d (d in 0..1 free); p = 3 first at step 3 -> length 4. (The explicit backend fails
+    # on this model shape at the moment, so the answer is checked by hand here.)
+    p, d = Var("p"), Var("d")
+    m = Model("nin", {"p": IntType(0, 5)}, inputs={"d": IntType(0, 1)}, init={"p": (Const(0),)},
+              next={"p": (Case(((p.lt(5), p + d),), p),)}, invariants={"ok": p.ne(3)}).validate()
+    res = nusmv().check(m)
+    assert res.verdict is Verdict.UNSAFE and res.trace.length == 4
+    assert [s["d"] for s in res.trace.steps[:3]] == [1, 1, 1]
 
 
 def test_bool_int_coercion(nusmv):

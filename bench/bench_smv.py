@@ -1,0 +1,149 @@
+"""Benchmark the nusmv backend on the pick-and-place scenarios (tables I and II of the paper).
+
+Rows:
+  * table I    collision.toml, direct runs (Base = Max) at Max 2 .. 128
+  * table II   collision.toml, the workflow at Max 128 from Base 2 .. 64
+  * near miss  near_miss.toml, Max 64 and 128, Base 2 .. Max
+  * safe       safe.toml, Max 64 and 128, Base 2 .. Max
+each for every encoding given (default: flat, boxes). Per run: verdict, counterexample
+length, checks, refinements, wall time, checker time per check (mean and max), largest
+SMV model text, leaves of the final abstraction, peak memory of the checker process.
+
+A run that hits the time limit (or the checker memory limit) ends as UNKNOWN and is
+reported with its limit; larger runs of the same series are then skipped (they only
+grow). Prints a table and writes CSV to bench/results/.
+
+    .venv/bin/python bench/bench_smv.py [--timeout 300] [--memory-mb 8000]
+        [--encodings flat,boxes] [--tables I,II,near,safe] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from voxcegar.core import plugins
+from voxcegar.core.environment import load_grid, max_grid
+from voxcegar.core.loop import prepare, run
+from voxcegar.core.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples" / "pick_and_place"
+RESULTS = ROOT / "bench" / "results"
+FIELDS = ["table", "scenario", "encoding", "base", "max", "verdict", "length", "checks", "refinements",
+          "wall_s", "checker_s_mean", "checker_s_max", "checker_s_total", "model_bytes_max", "leaves",
+          "leaves_in_model_max", "peak_mb", "note"]
+
+
+def series(tables: list[str], quick: bool) -> list[tuple[str, str, list[tuple[int, int]]]]:
+    """(table, scenario file, [(base, max), ...] in growing order)."""
+    out = []
+    top = 64 if quick else 128
+    if "I" in tables:
+        out.append(("I", "collision.toml", [(r, r) for r in (2, 4, 8, 16, 32, 64, 128) if r <= top]))
+    if "II" in tables:
+        out.append(("II", "collision.toml", [(b, top) for b in (2, 4, 8, 16, 32, 64) if b < top]))
+    for name, scen in (("near", "near_miss.toml"), ("safe", "safe.toml")):
+        if name in tables:
+            for mx in (64, 128) if not quick else (64,):
+                out.append((name, scen, [(b, mx) for b in (2, 4, 8, 16, 32, 64, 128) if b <= mx]))
+    return out
+
+
+def one(scen_path: Path, encoding: str, base: int, mx: int, timeout: float, memory_mb: int,
+        cache: dict) -> dict:
+    key = (scen_path, mx)
+    if key not in cache:
+        scenario = load_scenario(scen_path)
+        grid, _ = load_grid(scenario.environment)
+        grid, _ = max_grid(grid, mx, "bench")
+        cache[key] = prepare(scenario, grid)
+    problem = cache[key]
+    backend = plugins.get_backend("nusmv")(memory_mb=memory_mb)
+    refiner = plugins.get_refiner("single")()
+    enc = plugins.get_encoding(encoding)()
+    t0 = time.perf_counter()
+    out = run(problem, backend, refiner, enc, base, timeout=timeout)
+    wall = time.perf_counter() - t0
+    its = out.iterations
+    chk = [float(i.stats.get("checker_seconds", 0.0)) for i in its if i.stats]
+    row = {
+        "verdict": out.verdict.value, "length": out.counterexample.length if out.counterexample else "",
+        "checks": len(its), "refinements": out.refinements, "wall_s": round(wall, 3),
+        "checker_s_mean": round(statistics.mean(chk), 3) if chk else "",
+        "checker_s_max": round(max(chk), 3) if chk else "",
+        "checker_s_total": round(sum(chk), 3) if chk else "",
+        "model_bytes_max": max((int(i.stats.get("model_bytes", 0)) for i in its), default=0),
+        "leaves": its[-1].leaves if its else "",
+        "leaves_in_model_max": max((i.leaves_in_model for i in its), default=0),
+        "peak_mb": max((float(i.stats.get("peak_memory_mb", 0.0)) for i in its), default=0.0),
+        "note": (out.reason or "")[:120].replace("\n", " "),
+    }
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--timeout", type=float, default=300.0, help="per run, seconds (default 300)")
+    ap.add_argument("--memory-mb", type=int, default=8000, help="checker address-space limit (default 8000)")
+    ap.add_argument("--encodings", default="flat,boxes")
+    ap.add_argument("--tables", default="I,II,near,safe")
+    ap.add_argument("--quick", action="store_true", help="Max 64 only")
+    ap.add_argument("--out", type=Path, default=None, help="CSV path (default bench/results/smv-<time>.csv)")
+    args = ap.parse_args(argv)
+    ok, detail = plugins.get_backend("nusmv").availability()
+    print(f"nusmv: {detail}", file=sys.stderr)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out_path = args.out or RESULTS / f"smv-{_dt.datetime.now():%Y%m%d-%H%M%S}.csv"
+    rows = []
+    cache: dict = {}
+    with open(out_path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w.writeheader()
+        for table, scen, points in series(args.tables.split(","), args.quick):
+            for enc in args.encodings.split(","):
+                stop = None
+                for base, mx in points:
+                    row = {"table": table, "scenario": scen, "encoding": enc, "base": base, "max": mx}
+                    if stop:
+                        row.update({"verdict": "skipped", "note": stop})
+                    else:
+                        row.update(one(EXAMPLES / scen, enc, base, mx, args.timeout, args.memory_mb, cache))
+                        if row["verdict"] == "unknown":
+                            # only the direct series grows monotonically with the step; in a workflow
+                            # series a larger Base means larger first models, so stop there too
+                            stop = f"after Base {base} / Max {mx} ended unknown"
+                    rows.append(row)
+                    w.writerow(row)
+                    fh.flush()
+                    print(_line(row), flush=True)
+    print(f"\nCSV: {out_path}")
+    print(_table(rows))
+    return 0
+
+
+def _line(r: dict) -> str:
+    return (f"{r['table']:>5} {r['scenario']:<15} {r['encoding']:<6} base {r['base']:>3} max {r['max']:>3}: "
+            f"{r.get('verdict', '')} len {r.get('length', '')} checks {r.get('checks', '')} "
+            f"wall {r.get('wall_s', '')} s  chk/it {r.get('checker_s_mean', '')} s  "
+            f"text {r.get('model_bytes_max', '')} B  peak {r.get('peak_mb', '')} MB  {r.get('note', '')}")
+
+
+def _table(rows: list[dict]) -> str:
+    cols = ["table", "scenario", "encoding", "base", "max", "verdict", "length", "checks", "wall_s",
+            "checker_s_mean", "model_bytes_max", "leaves", "peak_mb"]
+    head = ["tbl", "scenario", "enc", "base", "max", "verdict", "len", "checks", "wall s", "chk s/it",
+            "text B", "leaves", "peak MB"]
+    data = [[str(r.get(c, "")) for c in cols] for r in rows]
+    widths = [max(len(h), *(len(d[i]) for d in data)) if data else len(h) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*d) for d in data])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
