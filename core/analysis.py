@@ -30,6 +30,7 @@ class Counterexample:
     leaf_box: tuple[list[float], list[float]]
     max_voxels: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))
     invariant: str = "no_collision"
+    sphere: int = 0  # which of the gripper's spheres the probe belonged to
 
     @property
     def length(self) -> int:
@@ -57,6 +58,8 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     probe = tuple(int(evaluate(model.defines[n], env, model)) for n in model.meta["probe_voxel"])
     leaf = abstraction.leaf_of(probe)  # type: ignore[arg-type]
     cex = Counterexample(steps, probe, leaf, abstraction.box(leaf), invariant=trace.invariant)  # type: ignore[arg-type]
+    sph = model.meta.get("sphere_input")
+    cex.sphere = int(trace.steps[-1][sph]) if sph else 0
     cex.max_voxels = stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy)
     return cex
 

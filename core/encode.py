@@ -148,29 +148,34 @@ def successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
 def build_model(graph: PoseGraph, stencil: Stencil, view: EnvView, encoding: Encoding,
                 name: str = "voxcegar") -> Model:
     """The collision model of ``graph`` against the abstraction in ``view``."""
-    P, R, Q, M = graph.n_poses, stencil.reach, stencil.q, stencil.max_res
+    P, R, Q, M, S = graph.n_poses, stencil.reach, stencil.q, stencil.max_res, stencil.n_spheres
     pose = Var("pose")
+    # one sphere: tables by pose; several: the input `sph` picks the sphere, tables by sph * P + pose
+    row = pose if S == 1 else Var("sph") * P + pose
     defines: dict[str, Expr] = {}
     for ax, a in enumerate("xyz"):
-        cv = stencil.centre_voxel[:, ax]
-        defines[f"c{a}"] = Lookup(tuple(int(v) for v in cv), pose, int(cv[0]))
-        defines[f"f{a}"] = Lookup(tuple(int(v) for v in stencil.subcell[:, ax]), pose, 0)
+        cv = stencil.centre_voxel[:, :, ax].ravel()
+        defines[f"c{a}"] = Lookup(tuple(int(v) for v in cv), row, int(cv[0]))
+        defines[f"f{a}"] = Lookup(tuple(int(v) for v in stencil.subcell[:, :, ax].ravel()), row, 0)
         defines[f"v{a}"] = Var(f"c{a}") + Var(f"o{a}")
         gidx = (Var(f"o{a}") + R) * Q + Var(f"f{a}")
         defines[f"g{a}"] = Lookup(tuple(int(v) for v in stencil.gap2), gidx, 0)
-    defines["reach"] = (Var("gx") + Var("gy") + Var("gz")).le(stencil.threshold)
+    threshold: Expr = Const(int(stencil.threshold[0])) if S == 1 else \
+        Lookup(tuple(int(t) for t in stencil.threshold), Var("sph"), 0)
+    defines["reach"] = (Var("gx") + Var("gy") + Var("gz")).le(threshold)
     defines["inside"] = conj([c for v in (VX, VY, VZ) for c in (v.ge(0), v.le(M - 1))])
     defines["solid"] = encoding.solid(view)
     defines["hit"] = conj([Var("reach"), Var("inside"), Var("solid")])
     model = Model(
         name=name,
         state={"pose": IntType(0, P - 1)},
-        inputs={f"o{a}": IntType(-R, R) for a in "xyz"},
+        inputs={**{f"o{a}": IntType(-R, R) for a in "xyz"}, **({"sph": IntType(0, S - 1)} if S > 1 else {})},
         defines=defines,
         init={"pose": (Const(int(graph.start)),)},
         next={"pose": successor_expr(graph)},
         invariants={"no_collision": Not(Var("hit"))},
         meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
+              "sphere_input": "sph" if S > 1 else None,
               "max_res": M, "encoding": encoding.name},
     )
     return model.validate()

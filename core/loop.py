@@ -44,19 +44,23 @@ def prepare(scenario: Scenario, grid: VoxelGrid) -> Problem:
     graph = build_pose_graph([(s.name, s.waypoints) for s in scenario.segments], scenario.start,
                              scenario.next, scenario.step)
     spacing = graph.max_spacing()
+    spheres = scenario.spheres or [((0.0, 0.0, 0.0), scenario.radius)]
     stencil = Stencil.build(graph.positions, grid.translate, grid.voxel_size, grid.resolution,
-                            scenario.radius, spacing)
+                            list(spheres), spacing)
     warnings = list(scenario.warnings)
     lo, hi = grid.translate, grid.translate + grid.scale
-    r = stencil.inflated_radius
-    out = np.any((graph.positions - r < lo) | (graph.positions + r > hi), axis=1)
+    out = np.zeros(graph.n_poses, dtype=bool)
+    for (offset, _), r in zip(spheres, stencil.inflated_radii):
+        centre = graph.positions + np.asarray(offset)
+        out |= np.any((centre - r < lo) | (centre + r > hi), axis=1)
     if out.any():
         first = int(np.argmax(out))
         seg = graph.segment_names[int(graph.segment_of[first])]
         warnings.append(f"{int(out.sum())} poses reach outside the grid (first: pose {first} of segment "
                         f"{seg!r}); space outside the grid counts as free")
-    notes = [f"{graph.n_poses} poses, largest spacing {spacing:.4f} m; sphere radius {scenario.radius:g} m "
-             f"inflated to {r:.4f} m for the motion between poses"]
+    radii = ", ".join(f"{r:g}" for _, r in spheres)
+    notes = [f"{graph.n_poses} poses, largest spacing {spacing:.4f} m; {len(spheres)} sphere(s) of radius {radii} m, "
+             f"each inflated by {spacing / 2:.4f} m for the motion between poses"]
     return Problem(scenario.name, grid, graph, stencil, stencil.envelope(), notes, warnings)
 
 

@@ -30,6 +30,7 @@ def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: 
                       "box": [[round(v, 6) for v in lo], [round(v, 6) for v in hi]] if real else None},
             "hit_leaf": _leaf_dict(a, cex.leaf),
             "probe_voxel": list(cex.probe_voxel),
+            "sphere": cex.sphere,
         }
     return {
         "report_version": REPORT_VERSION,

@@ -111,6 +111,8 @@ class Scenario:
     next: dict[str, list[str]]
     verify: dict
     warnings: list[str] = field(default_factory=list)
+    #: the gripper as spheres: (offset from the pose, metres; radius, metres); ``radius`` is the largest
+    spheres: list[tuple[tuple[float, float, float], float]] = field(default_factory=list)
 
     def segment(self, name: str) -> Segment:
         """The segment called ``name`` (KeyError if none)."""
@@ -224,8 +226,8 @@ def load_scenario(path: str | Path) -> Scenario:
 
     environment = _environment(c, c.required(doc, "", "environment"), p.parent, warnings)
 
-    robot = c.table(c.required(doc, "", "robot"), "robot", ("radius",))
-    radius = c.positive(c.required(robot, "robot", "radius"), "robot.radius")
+    spheres = _robot(c, c.required(doc, "", "robot"))
+    radius = max(r for _, r in spheres)
 
     motion = c.table(c.required(doc, "", "motion"), "motion", ("step", "segment"))
     step = c.positive(c.required(motion, "motion", "step"), "motion.step")
@@ -237,7 +239,29 @@ def load_scenario(path: str | Path) -> Scenario:
 
     verify = _verify(c, doc.get("verify", {}))
     return Scenario(path=p, name=name, environment=environment, radius=radius, step=step,
-                    segments=segments, start=start, next=nxt, verify=verify, warnings=warnings)
+                    segments=segments, start=start, next=nxt, verify=verify, warnings=warnings,
+                    spheres=spheres)
+
+
+def _robot(c: _Checker, value: Any) -> list[tuple[tuple[float, float, float], float]]:
+    """The gripper: one sphere (``radius``) or several (``spheres``), as (offset from the pose, radius)."""
+    robot = c.table(value, "robot", ("radius", "spheres"))
+    if "radius" not in robot and "spheres" not in robot:
+        raise c.fail("robot.radius", _MISSING, "missing (required): give radius (one sphere) or spheres (several)")
+    if "radius" in robot and "spheres" in robot:
+        raise c.fail("robot", _MISSING, "give radius (one sphere) or spheres (several), not both")
+    if "radius" in robot:
+        return [((0.0, 0.0, 0.0), c.positive(robot["radius"], "robot.radius"))]
+    items = c.list_(robot["spheres"], "robot.spheres")
+    if not items:
+        raise c.fail("robot.spheres", items, "needs at least one sphere")
+    out = []
+    for i, sp in enumerate(items):
+        key = f"robot.spheres[{i}]"
+        sp = c.table(sp, key, ("offset", "radius"))
+        offset = c.point(c.required(sp, key, "offset"), f"{key}.offset")
+        out.append((offset, c.positive(c.required(sp, key, "radius"), f"{key}.radius")))
+    return out
 
 
 def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -> Environment:

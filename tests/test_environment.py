@@ -80,3 +80,17 @@ def test_motion_outside_the_grid_is_free_with_a_warning(tmp_path):
     p = problem_for(f, 16)
     assert any("outside the grid" in w for w in p.warnings)
     assert verify(f, base=2, max_res=16).verdict is Verdict.SAFE
+
+
+def test_a_second_sphere_finds_what_the_first_misses(tmp_path):
+    env = 'boxes = [{min = [0.4, 0.0, 0.68], max = [0.6, 1.0, 0.75], name = "bar"}]\n' \
+          'bounds = {min = [0.0, 0.0, 0.0], size = 1.0}\nresolution = 64'
+    one = write(tmp_path, env, name="one")
+    assert verify(one, base=2, max_res=64).verdict is Verdict.SAFE
+    two = tmp_path / "two.toml"
+    two.write_text(one.read_text().replace(
+        "radius = 0.05", "spheres = [{offset = [0.0, 0.0, 0.0], radius = 0.05}, "
+                         "{offset = [0.0, 0.0, 0.15], radius = 0.05}]"))
+    o = verify(two, base=2, max_res=64)
+    assert o.verdict is Verdict.UNSAFE and o.counterexample.real
+    assert o.counterexample.probe_voxel[2] >= int(0.6 * 64)  # the wrist sphere, up at the bar

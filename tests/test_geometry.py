@@ -78,3 +78,29 @@ def test_model_hit_equals_geometry(encoding, base):
         vox = stn.touched(p)
         expect = bool(values[vox[:, 0], vox[:, 1], vox[:, 2]].any()) if len(vox) else False
         assert bool(hit.any()) == expect, f"pose {p}"
+
+
+def test_several_spheres_model_equals_geometry_and_union():
+    rng = np.random.default_rng(11)
+    occ = rng.random((16, 16, 16)) < 0.02
+    grid = VoxelGrid(occ, np.zeros(3), 1.0)
+    pts = np.array([[0.1, 0.2, 0.3], [0.9, 0.7, 0.6]])
+    graph = build_pose_graph([("a", pts)], "a", {"a": []}, 0.05)
+    spheres = [((0.0, 0.0, 0.0), 0.06), ((0.0, 0.0, 0.15), 0.03), ((0.1, 0.0, 0.0), 0.02)]
+    stn = Stencil.build(graph.positions, grid.translate, grid.voxel_size, 16, spheres, graph.max_spacing())
+    singles = [Stencil.build(graph.positions + np.asarray(o), grid.translate, grid.voxel_size, 16, r,
+                             graph.max_spacing()) for o, r in spheres]
+    a = Abstraction(grid, 4)
+    model = build_model(graph, stn, EnvView(a, stn.envelope()), get_encoding("boxes")())
+    assert model.inputs["sph"].hi == 2
+    off = stn.offsets()
+    values, _ = a.export()
+    for p in range(graph.n_poses):
+        union = {tuple(v) for s in singles for v in s.touched(p).tolist()}
+        assert union == {tuple(v) for v in stn.touched(p).tolist()}
+        expect = any(values[v] for v in union)
+        hit = False
+        for sph in range(3):
+            env = {"pose": np.int64(p), "sph": np.int64(sph), "ox": off[:, 0], "oy": off[:, 1], "oz": off[:, 2]}
+            hit |= bool(np.asarray(evaluate(model.defines["hit"], env, model)).any())
+        assert hit == expect, f"pose {p}"
