@@ -102,7 +102,8 @@ class _InputError(ValueError):
 
 def _console(quiet: bool) -> Any:
     from rich.console import Console
-    return Console(stderr=False, quiet=quiet, highlight=False)
+    # a pipe or a file gets a table wide enough not to wrap; a terminal keeps its own width
+    return Console(stderr=False, quiet=quiet, highlight=False, width=None if sys.stdout.isatty() else 120)
 
 
 def _verify(args: argparse.Namespace) -> int:

@@ -70,19 +70,20 @@ def _jsonable(x: Any) -> Any:
 
 def render(report: dict[str, Any], console: Any) -> None:
     """Iterations table and verdict, for a person at a terminal (rich Console)."""
+    from rich import box
     from rich.markup import escape
     from rich.table import Table
 
     t = Table(title=f"{escape(report['name'])}: {report['backend']}, base {report['base']}, max {report['max']}, "
-                    f"refine {report['refine']}, encoding {report['encoding']}")
-    for col in ("#", "leaves", "in model", "check s", "result", "length", "pose", "hit voxel (res: index)",
-                "refined"):
-        t.add_column(col, justify="right" if col not in ("result", "hit voxel (res: index)") else "left")
+                    f"refine {report['refine']}, encoding {report['encoding']}", box=box.SIMPLE_HEAD)
+    for col in ("#", "leaves", "listed", "check s", "result", "length", "pose", "hit voxel res:index", "split"):
+        t.add_column(col, justify="left" if col in ("result", "hit voxel res:index") else "right", no_wrap=True)
     for it in report["iterations"]:
         hit = it["hit"]
         t.add_row(str(it["index"]), str(it["leaves"]), str(it["leaves_in_model"]), f"{it['seconds']:.3f}",
                   it["verdict"], str(it["length"] or ""), "" if it["pose"] is None else str(it["pose"]),
-                  f"{hit['resolution']}: {tuple(hit['index'])}" if hit else "", str(len(it["refined"]) or ""))
+                  f"{hit['resolution']}:{','.join(map(str, hit['index']))}" if hit else "",
+                  str(len(it["refined"]) or ""))
     console.print(t)
     for w in report["warnings"]:
         console.print(f"[yellow]warning:[/] {escape(w)}")
