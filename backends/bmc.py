@@ -449,6 +449,7 @@ class BmcBackend(Backend):
         "induction": (bool, True, "run k-induction step checks (with the simple-path constraint)"),
         "threshold": (bool, True, "prove by a completeness threshold when the state space is small"),
         "threshold_states": (int, 1_000_000, "explore the state graph for the threshold up to this many states"),
+        "search": (str, "linear", "depth order: linear (0, 1, 2, ...) or doubling (1, 3, 7, ... then bisect)"),
     }
 
     def __init__(self, **opts: Any) -> None:
@@ -459,6 +460,8 @@ class BmcBackend(Backend):
                     raise ValueError(f"backend bmc: option {k} = {v!r} is not a boolean")
                 opts[k] = v.strip().lower() in _BOOL_TRUE
         super().__init__(**opts)
+        if self.opts["search"] not in ("linear", "doubling"):
+            raise ValueError(f"backend bmc: option search = {self.opts['search']!r} is not linear or doubling")
         solvers = installed_solvers()
         name = self.opts["solver"]
         if name not in solvers:
@@ -606,6 +609,11 @@ class _Run:
         width, self.bounds = model_width(model)
         self.stats["width"] = width
         self.tr = Translator(model, m, width, self.bounds)
+        for v in self.svars:
+            lo, hi = _type_range(model.state[v])
+            for o in model.init[v]:
+                if not lo <= int(evaluate(o, {}, model)) <= hi:
+                    raise ValueError(f"model {model.name}: initial value of {v} is outside {lo}..{hi}")
 
         diameter = None
         if self.b.opts["threshold"]:
@@ -615,74 +623,125 @@ class _Run:
             self.stats["threshold"] = diameter
 
         # base solver: path s_0..s_k and one copy (S*, I*) of the bad condition
-        base = self._solver()
-        states = [self.tr.frame("s0", self.svars)]
-        inputs: list[dict[str, Any]] = []
-        for f in self._init(states[0]) + self.tr.domain(states[0]):
+        self.base = base = self._solver()
+        self.states = [self.tr.frame("s0", self.svars)]
+        self.inputs: list[dict[str, Any]] = []
+        self.links: list[Any] = []
+        for f in self._init(self.states[0]) + self.tr.domain(self.states[0]):
             base.add_assertion(f)
-        star_s = self.tr.frame("bs", self.svars)
-        star_i = self.tr.frame("bi", self.ivars)
-        bad, self.bad_parts = self._bad(star_s, star_i)
-        for f in self.tr.domain(star_s) + self.tr.domain(star_i) + [bad]:
+        self.star_s = self.tr.frame("bs", self.svars)
+        self.star_i = self.tr.frame("bi", self.ivars)
+        bad, self.bad_parts = self._bad(self.star_s, self.star_i)
+        for f in self.tr.domain(self.star_s) + self.tr.domain(self.star_i) + [bad]:
             base.add_assertion(f)
         self.stats["encode_seconds"] = time.perf_counter() - te
 
-        step = None
-        ustates: list[dict[str, Any]] = []
-        uinputs: list[dict[str, Any]] = []
-        uflags: list[Any] = []
+        self.step = None
+        self.us: list[dict[str, Any]] = []
+        self.ui: list[dict[str, Any]] = []
+        self.uflags: list[Any] = []
+        self.ubad: list[Any] = []
         max_depth = self.b.opts["max_depth"]
-        k = 0
+        doubling = self.b.opts["search"] == "doubling"
+        checked = -1      # no counterexample of depth <= checked
+        next_step = 0     # next k for the induction step case
         try:
             while True:
-                # ---- base case at depth k
-                link = m.FreshSymbol(template=f"link{k}_%d")
-                base.add_assertion(m.Implies(link, self._same(star_s, states[k])))
-                if self._solve(base, [link], "base"):
-                    return self._counterexample(base, states, inputs, star_s, star_i, k)
-                self.stats["depth"] = k
+                hi = checked + 1
+                if doubling and checked >= 0:
+                    hi = 2 * checked + 2
+                hi = min(hi, max_depth)
+                if diameter is not None:
+                    hi = min(hi, diameter)
+                hi = max(hi, checked + 1)
+                self._unroll(hi)
+                if self._base_range(checked + 1, hi):
+                    lo = checked + 1
+                    while lo < hi:  # shortest: the least depth in lo..hi with a counterexample
+                        mid = (lo + hi) // 2
+                        if self._base_range(lo, mid):
+                            hi = mid
+                        else:
+                            lo = mid + 1
+                            self.stats["depth"] = mid
+                    if not (self._last == (hi, hi)):
+                        if not self._base_range(hi, hi):
+                            raise BackendError("bmc: solver answers are inconsistent")
+                    return self._counterexample(hi)
+                checked = hi
+                self.stats["depth"] = checked
                 if self.progress is not None:
-                    self.progress({"depth": k, "solver_calls": self.stats["solver_calls"],
+                    self.progress({"depth": checked, "solver_calls": self.stats["solver_calls"],
                                    "seconds": time.perf_counter() - self.t0})
-                if diameter is not None and k >= diameter:
-                    return self._safe(Proof.THRESHOLD, k)
-                # ---- step case at depth k (k-induction, simple path)
-                if self.b.opts["induction"] and self._step_due(k):
-                    if step is None:
-                        step = self._solver()
-                    while len(ustates) <= k:
-                        self._extend_step(step, ustates, uinputs, uflags)
-                    if not self._solve(step, [uflags[k]], "step"):
-                        return self._safe(Proof.K_INDUCTION, k)
-                if k >= max_depth:
+                if diameter is not None and checked >= diameter:
+                    return self._safe(Proof.THRESHOLD, diameter)
+                # ---- step cases for k <= checked (k-induction with simple paths)
+                while self.b.opts["induction"] and next_step <= checked and self._step_due(next_step, diameter):
+                    if self._step_closes(next_step):
+                        return self._safe(Proof.K_INDUCTION, next_step)
+                    next_step += 1
+                if checked >= max_depth:
                     return self._unknown(f"depth limit {max_depth} reached with no counterexample "
-                                         f"and no proof (checked depths 0..{k})", k)
-                # ---- extend the path by one step
-                i_k = self.tr.frame(f"i{k}", self.ivars)
-                s_n = self.tr.frame(f"s{k + 1}", self.svars)
-                for f in self._trans(states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
-                    base.add_assertion(f)
-                inputs.append(i_k)
-                states.append(s_n)
-                k += 1
+                                         f"and no proof (checked depths 0..{checked})", checked)
                 if self.deadline is not None and time.perf_counter() > self.deadline:
                     raise _Stop()
         except _Stop:
+            d = self.stats.get("depth", -1)
             return self._unknown(f"timeout after {self.timeout:g} s with no counterexample up to depth "
-                                 f"{self.stats.get('depth', -1)}", self.stats.get("depth", -1))
+                                 f"{d} and no proof", d)
 
-    def _step_due(self, k: int) -> bool:
-        """Interleave: always for small k, else while the step solver has cost no more than the base."""
-        if k < 4:
+    def _unroll(self, depth: int) -> None:
+        """Extend the base path to s_0..s_depth (with a link literal per state)."""
+        m = self.mgr
+        while len(self.states) <= depth:
+            k = len(self.states) - 1
+            i_k = self.tr.frame(f"i{k}", self.ivars)
+            s_n = self.tr.frame(f"s{k + 1}", self.svars)
+            for f in self._trans(self.states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
+                self.base.add_assertion(f)
+            self.inputs.append(i_k)
+            self.states.append(s_n)
+        while len(self.links) <= depth:
+            k = len(self.links)
+            link = m.FreshSymbol(template=f"link{k}_%d")
+            self.base.add_assertion(m.Implies(link, self._same(self.star_s, self.states[k])))
+            self.links.append(link)
+
+    def _base_range(self, lo: int, hi: int) -> bool:
+        """Is there a counterexample whose last step is at a depth in lo..hi?"""
+        m = self.mgr
+        self._last = (lo, hi)
+        if lo == hi:
+            return self._solve(self.base, [self.links[lo]], "base")
+        sel = m.FreshSymbol(template=f"range{lo}_{hi}_%d")
+        self.base.add_assertion(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
+        return self._solve(self.base, [sel], "base")
+
+    def _step_due(self, k: int, diameter: Optional[int]) -> bool:
+        """Interleave: k = 0 always; later step cases while they cost at most a share of the base case."""
+        if k == 0:
             return True
-        return self.stats.get("step_seconds", 0.0) + self.stats.get("step_encode_seconds", 0.0) \
-            <= self.stats.get("base_seconds", 0.0) + 0.05
+        share = 0.25 if diameter is not None else 1.0
+        spent = self.stats.get("step_seconds", 0.0) + self.stats.get("step_encode_seconds", 0.0)
+        return k < 3 and diameter is None or spent <= share * self.stats.get("base_seconds", 0.0) + 0.02
 
-    def _extend_step(self, step: Any, us: list[dict[str, Any]], ui: list[dict[str, Any]],
-                     flags: list[Any]) -> None:
+    def _step_closes(self, k: int) -> bool:
+        """The step case at k is UNSAT: no simple path of k + 1 states, good before the last, bad at it."""
+        if k == 0:
+            # D(u) & Bad(u, i): exactly the base solver's bad copy without a link (its path
+            # part is satisfiable: every state before a counterexample has a successor)
+            return not self._solve(self.base, [], "step")
+        if self.step is None:
+            self.step = self._solver()
+        while len(self.us) <= k:
+            self._extend_step()
+        return not self._solve(self.step, [self.uflags[k]], "step")
+
+    def _extend_step(self) -> None:
         """Add u_j (j = len(us)): transition from u_{j-1}, property at u_{j-1}, distinct from all."""
         t = time.perf_counter()
         m = self.mgr
+        us, ui = self.us, self.ui
         j = len(us)
         u = self.tr.frame(f"u{j}", self.svars)
         i = self.tr.frame(f"ui{j}", self.ivars)
@@ -690,29 +749,32 @@ class _Run:
         if j > 0:
             fs += self._trans(us[j - 1], ui[j - 1], u)
             fs += [m.Not(self._same(u, prev)) for prev in us]
-            # the property holds at u_{j-1} (under its own input)
-            fs.append(m.Not(self._bad(us[j - 1], ui[j - 1])[0]))
+            fs.append(m.Not(self.ubad[j - 1]))  # the property holds at u_{j-1} (under its own input)
+        bad = self._bad(u, i)[0]
         flag = m.FreshSymbol(template=f"stepbad{j}_%d")
-        fs.append(m.Implies(flag, self._bad(u, i)[0]))
+        fs.append(m.Implies(flag, bad))
         for f in fs:
-            step.add_assertion(f)
+            self.step.add_assertion(f)
         us.append(u)
         ui.append(i)
-        flags.append(flag)
+        self.ubad.append(bad)
+        self.uflags.append(flag)
         self.stats["step_encode_seconds"] = self.stats.get("step_encode_seconds", 0.0) + time.perf_counter() - t
 
     # ------------------------------------------------------------ results
 
     def _value(self, solver: Any, sym: Any, name: str) -> int:
-        v = solver.get_value(sym)
+        v = self._reader.get_value(sym)
         if v.is_bool_constant():
             return int(bool(v.constant_value()))
         x = int(v.constant_value())
         w = self.tr.width
         return x - (1 << w) if x >= (1 << (w - 1)) else x
 
-    def _counterexample(self, solver: Any, states: list[dict[str, Any]], inputs: list[dict[str, Any]],
-                        star_s: dict[str, Any], star_i: dict[str, Any], k: int) -> CheckResult:
+    def _counterexample(self, k: int) -> CheckResult:
+        solver, states, inputs, star_i = self.base, self.states, self.inputs, self.star_i
+        # z3's per-value get_value rebuilds the model each time: read from one model instead
+        self._reader = solver.get_model() if self.b.opts["solver"] == "z3" else solver
         steps = []
         for t in range(k + 1):
             row = {v: self._value(solver, states[t][v], v) for v in self.svars}
