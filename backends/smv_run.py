@@ -5,8 +5,9 @@ No shell, stdin at /dev/null, the script starts with ``set on_failure_script_qui
 A timeout kills the checker and is reported as such (the backend turns it into
 UNKNOWN); a crash, a non-zero exit or a failed command is a
 :class:`~voxcegar.core.result.BackendError` carrying the tail of the output. The
-peak memory of the checker comes from ``wait4`` on its own pid, so other children
-of this process do not distort it.
+peak memory of the checker is its VmHWM, sampled from /proc while it runs
+(``ru_maxrss`` from ``wait4`` would also count the pre-exec copy of the Python
+parent); runs too short to sample fall back to ``ru_maxrss``, an upper bound.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ class RunOutput:
     stderr: str
     returncode: Optional[int]      # None when killed by us (timeout)
     seconds: float
-    peak_kb: int                   # peak resident set of the checker (ru_maxrss, KiB)
+    peak_kb: int                   # peak resident set of the checker (VmHWM, KiB)
     timed_out: bool
     out_of_memory: bool
     workdir: Optional[Path]        # kept directory, or None when removed
@@ -98,7 +99,7 @@ def run_checker(binary: str, model_text: str, commands: Sequence[str], *,
             except OSError as exc:
                 raise BackendError(f"cannot run {binary}: {exc}") from None
             timed_out = False
-            status, usage = _wait(proc, timeout)
+            status, usage, hwm = _wait(proc, timeout, binary)
             if status is None:
                 timed_out = True
                 try:
@@ -110,7 +111,8 @@ def run_checker(binary: str, model_text: str, commands: Sequence[str], *,
         seconds = time.perf_counter() - t0
         stdout = out_path.read_text(encoding="utf-8", errors="replace")
         stderr = err_path.read_text(encoding="utf-8", errors="replace")
-        peak = int(usage.ru_maxrss)
+        # the checker's own peak when sampled; wait4's value (an upper bound) for very short runs
+        peak = hwm or int(usage.ru_maxrss)
         code = proc.returncode
         said = (stdout[-4000:] + stderr[-4000:]).lower()
         oom = bool(memory_mb) and not timed_out and code != 0 and (
@@ -128,15 +130,35 @@ def run_checker(binary: str, model_text: str, commands: Sequence[str], *,
             shutil.rmtree(work, ignore_errors=True)
 
 
-def _wait(proc: subprocess.Popen, timeout: Optional[float]):
-    """(wait status, rusage) of the child, or (None, None) on timeout."""
+def _hwm_kb(pid: int, binary: str) -> int:
+    """VmHWM of ``pid`` once it runs ``binary`` (0 before the exec or when unreadable)."""
+    try:
+        if os.path.realpath(f"/proc/{pid}/exe") != os.path.realpath(binary):
+            return 0
+        with open(f"/proc/{pid}/status", encoding="ascii", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
+def _wait(proc: subprocess.Popen, timeout: Optional[float], binary: str):
+    """(wait status, rusage, peak KiB seen in /proc) of the child; status None on timeout.
+
+    ``ru_maxrss`` from wait4 also counts the pre-exec copy of this (Python) process, so
+    the checker's own high-water mark is sampled from /proc while it runs.
+    """
     deadline = None if timeout is None else time.monotonic() + timeout
     delay = 0.002
+    hwm = 0
     while True:
         pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
         if pid == proc.pid:
-            return status, usage
+            return status, usage, hwm
+        hwm = max(hwm, _hwm_kb(proc.pid, binary))
         if deadline is not None and time.monotonic() >= deadline:
-            return None, None
+            return None, None, hwm
         time.sleep(delay)
         delay = min(delay * 2, 0.05)
