@@ -366,6 +366,39 @@ def _support(model: Model, exprs: list[Expr]) -> set[str]:
     return out
 
 
+_DIAMETERS: dict[Any, Optional[int]] = {}
+
+
+def _transition_key(model: Model) -> Any:
+    """Everything the state graph depends on: state and input types, init, next, and the defines next reads."""
+    seen: set[str] = set()
+    stack = [n for o in model.next.values() for e in o for n in free_names(e)]
+    while stack:
+        n = stack.pop()
+        if n in model.defines and n not in seen:
+            seen.add(n)
+            stack.extend(free_names(model.defines[n]))
+    return (tuple(model.state.items()), tuple(model.inputs.items()), tuple(model.init.items()),
+            tuple(model.next.items()), tuple((n, model.defines[n]) for n in sorted(seen)))
+
+
+def cached_diameter(model: Model, state_limit: int, deadline: Optional[float] = None) -> Optional[int]:
+    """:func:`reachability_diameter`, remembered for models with the same transition part.
+
+    The refinement loop changes only the environment between checks, never the
+    behaviour, so the state graph is explored once per scenario.
+    """
+    key = (_transition_key(model), state_limit)
+    if key in _DIAMETERS:
+        return _DIAMETERS[key]
+    d = reachability_diameter(model, state_limit, deadline=deadline)
+    if d is not None or deadline is None or time.perf_counter() < deadline:
+        if len(_DIAMETERS) >= 16:
+            _DIAMETERS.pop(next(iter(_DIAMETERS)))
+        _DIAMETERS[key] = d
+    return d
+
+
 def reachability_diameter(model: Model, state_limit: int, input_limit: int = 4096,
                           deadline: Optional[float] = None) -> Optional[int]:
     """The largest BFS distance from the initial states of any reachable state, or None.
@@ -618,7 +651,7 @@ class _Run:
         diameter = None
         if self.b.opts["threshold"]:
             td = time.perf_counter()
-            diameter = reachability_diameter(model, self.b.opts["threshold_states"], deadline=self.deadline)
+            diameter = cached_diameter(model, self.b.opts["threshold_states"], deadline=self.deadline)
             self.stats["threshold_seconds"] = time.perf_counter() - td
             self.stats["threshold"] = diameter
 
@@ -721,9 +754,10 @@ class _Run:
         """Interleave: k = 0 always; later step cases while they cost at most a share of the base case."""
         if k == 0:
             return True
-        share = 0.25 if diameter is not None else 1.0
         spent = self.stats.get("step_seconds", 0.0) + self.stats.get("step_encode_seconds", 0.0)
-        return k < 3 and diameter is None or spent <= share * self.stats.get("base_seconds", 0.0) + 0.02
+        if diameter is not None:  # the threshold will close anyway: induction gets a quarter of the time
+            return spent <= 0.25 * self.stats.get("base_seconds", 0.0)
+        return k < 3 or spent <= self.stats.get("base_seconds", 0.0)
 
     def _step_closes(self, k: int) -> bool:
         """The step case at k is UNSAT: no simple path of k + 1 states, good before the last, bad at it."""
