@@ -1,4 +1,4 @@
-"""Command line: verify, info, plugins, install.
+"""Command line: verify, info, plugins, sweep, install.
 
 Exit codes (documented in README):
   0 SAFE, 1 UNSAFE, 2 UNKNOWN,
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -59,6 +60,23 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("plugins", help="list registered backends, strategies and encodings")
 
+    sw = sub.add_parser("sweep", help="run every Base <= Max pair (tables like the paper's III-V), CSV + heatmap")
+    sw.add_argument("scenario", help="scenario file (TOML)")
+    sw.add_argument("--base", metavar="N,N,...", help="Base-resolutions (default 2, 4, ... below the largest Max)")
+    sw.add_argument("--max", dest="max", metavar="N,N,...",
+                    help="Max-resolutions (default 2, 4, ... up to the scenario's verify.max, else the grid's)")
+    sw.add_argument("--backend", metavar="NAME,...", help="backends (default: the scenario's, else explicit)")
+    sw.add_argument("--refine", metavar="NAME,...", help="refinement strategies (default: the scenario's, else single)")
+    sw.add_argument("--encoding", help="environment encoding (default: each backend's preferred one)")
+    sw.add_argument("--timeout-per-run", type=float, default=600.0, metavar="S",
+                    help="time limit of one cell's loop, seconds (default 600); over it the cell shows 'timeout'")
+    sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
+                    help="cells at a time on the local process pool (default: the number of cores)")
+    sw.add_argument("--output", required=True, metavar="DIR", help="folder for sweep_<scenario>.csv and .png")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="run the cells on this Dask scheduler (the dask extra)")
+    sw.add_argument("--paper-mode", action="store_true", help="as verify --paper-mode, in every cell")
+    sw.add_argument("--quiet", "-q", action="store_true", help="no line per finished cell")
+
     ins = sub.add_parser("install", help="build and install a checker binary")
     ins.add_argument("what", choices=["nusmv"], help="what to install")
     ins.add_argument("--force", action="store_true", help="rebuild even when installed")
@@ -68,7 +86,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"verify": _verify, "info": _info, "plugins": _plugins, "install": _install}[args.command](args)
+        return {"verify": _verify, "info": _info, "plugins": _plugins, "install": _install,
+                "sweep": _sweep}[args.command](args)
     except KeyboardInterrupt:
         print("voxcegar: interrupted", file=sys.stderr)
         return EXIT_UNKNOWN
@@ -281,6 +300,85 @@ def _plugins(args: argparse.Namespace) -> int:
     dist = [p for p in plugins.pm.list_name_plugin() if not p[0].startswith("voxcegar.")]
     if dist:
         console.print("third-party plugins: " + ", ".join(str(n) for n, _ in dist))
+    return 0
+
+
+def _int_list(text: str, flag: str) -> list[int]:
+    try:
+        vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise _InputError(f"command line: {flag} = {text!r}: expected comma-separated integers") from None
+    bad = [v for v in vals if v < 1 or v & (v - 1)]
+    if not vals or bad:
+        raise _InputError(f"command line: {flag} = {text!r}: "
+                          f"{'no value' if not vals else f'{bad[0]} is not a power of two'}")
+    return vals
+
+
+def _name_list(text: str, flag: str) -> list[str]:
+    names = list(dict.fromkeys(v.strip() for v in text.split(",") if v.strip()))
+    if not names:
+        raise _InputError(f"command line: {flag} = {text!r}: no name")
+    return names
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import importlib.util
+    from rich.console import Console
+
+    from . import plugins, sweep
+    from .environment import load_grid, max_grid
+    from .scenario import load_scenario, resolve_verify
+
+    scenario = load_scenario(args.scenario)
+    cfg = resolve_verify(scenario, {})
+    if not args.timeout_per_run > 0 or args.timeout_per_run != args.timeout_per_run:
+        raise _InputError(f"command line: --timeout-per-run = {args.timeout_per_run}: must be positive")
+    if args.jobs < 1:
+        raise _InputError(f"command line: --jobs = {args.jobs}: must be at least 1")
+    grid, _ = load_grid(scenario.environment)
+    res = cfg["max"] or grid.resolution  # default top: the scenario's verify.max, else the grid's resolution
+    maxes = _int_list(args.max, "--max") if args.max else [1 << i for i in range(1, res.bit_length()) if 1 << i <= res]
+    bases = _int_list(args.base, "--base") if args.base else [b for b in maxes if b < max(maxes)] or maxes[:1]
+    for m in maxes:
+        max_grid(grid, m, "command line")  # GridError (exit 3) for a Max above the grid's resolution
+    backends = _name_list(args.backend, "--backend") if args.backend else [cfg["backend"]]
+    refines = _name_list(args.refine, "--refine") if args.refine else [cfg["refine"]]
+    for b in backends:
+        plugins.get_backend(b)
+    for r in refines:
+        plugins.get_refiner(r)
+    if args.encoding:
+        plugins.get_encoding(args.encoding)
+    if importlib.util.find_spec("matplotlib") is None:
+        raise plugins.PluginError("the sweep heatmap needs matplotlib: pip install 'voxcegar[figures]'")
+    cells = sweep.cells_for(args.scenario, bases, maxes, backends, refines, args.timeout_per_run, args.encoding,
+                            args.paper_mode)
+    if not cells:
+        raise _InputError(f"command line: --base {args.base} --max {args.max}: no pair with base <= max")
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise _InputError(f"command line: --output {out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+
+    def progress(done: int, total: int, row: dict) -> None:
+        if not args.quiet:
+            print(f"[{done}/{total}] {row['backend']} {row['refine']} base {row['base']} max {row['max']}: "
+                  f"{row['status']} {sweep.cell_text(row)}", file=sys.stderr, flush=True)
+
+    try:
+        rows = sweep.run_sweep(cells, jobs=args.jobs, scheduler=args.scheduler, progress=progress)
+    except sweep.SweepError as exc:
+        if exc.kind == "plugin":
+            raise plugins.PluginError(str(exc)) from None
+        raise _InputError(str(exc)) from None
+    console = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
+    for t in sweep.tables(rows, scenario.name):
+        console.print(t)
+    stem = f"sweep_{Path(args.scenario).stem}"
+    csv_path = sweep.write_csv(rows, out / f"{stem}.csv")
+    png_path = sweep.write_heatmap(rows, out / f"{stem}.png", f"{scenario.name} ({Path(args.scenario).name})")
+    console.print(f"wrote {csv_path} and {png_path}")
     return 0
 
 
