@@ -8,7 +8,7 @@ from .scenario import Environment
 
 
 def load_grid(env: Environment) -> tuple[VoxelGrid, list[str]]:
-    """The grid as given (binvox, npy, or rasterised boxes) and notes on what was done to it."""
+    """The grid as given (binvox, npy, rasterised boxes or a voxelised mesh) and notes on what was done to it."""
     notes: list[str] = []
     if env.kind == "binvox":
         grid, note = read_binvox(env.path)
@@ -16,6 +16,12 @@ def load_grid(env: Environment) -> tuple[VoxelGrid, list[str]]:
         grid, note = load_npy(str(env.path), env.translate, env.voxel_size)
     elif env.kind == "boxes":
         grid = rasterize_boxes(env.boxes, env.bounds_min, env.bounds_size, env.resolution)
+        note = ""
+    elif env.kind == "mesh":
+        from .mesh import voxelize_mesh  # trimesh is imported only for mesh environments
+        grid, mesh_notes = voxelize_mesh(env.path, env.units or "m", env.resolution, env.bounds_min,
+                                         env.bounds_size, True if env.fill is None else env.fill)
+        notes.extend(f"{env.path}: {n}" for n in mesh_notes)
         note = ""
     else:  # the scenario parser admits no other kind
         raise GridError(f"unknown environment kind {env.kind!r}")

@@ -27,15 +27,19 @@ VERIFY_DEFAULTS: dict[str, Any] = {
 }
 
 _TOP_KEYS = ("name", "environment", "robot", "motion", "behaviour", "verify")
-_ENV_KINDS = ("binvox", "npy", "boxes")
+_ENV_KINDS = ("binvox", "npy", "boxes", "mesh")
 # Keys each environment kind accepts; anything else is an error, not ignored,
 # because a stray `translate` next to a binvox would silently do nothing.
 _ENV_KEYS = {
     "binvox": ("binvox",),
     "npy": ("npy", "translate", "voxel_size"),
     "boxes": ("boxes", "bounds", "resolution"),
+    "mesh": ("mesh", "units", "resolution", "bounds", "fill"),
 }
-_ALL_ENV_KEYS = ("binvox", "npy", "translate", "voxel_size", "boxes", "bounds", "resolution")
+_ALL_ENV_KEYS = ("binvox", "npy", "translate", "voxel_size", "boxes", "bounds", "resolution",
+                 "mesh", "units", "fill")
+# mesh units (the mesh file's length unit; the scenario stays in metres), as core/mesh.py converts them
+_MESH_UNITS = ("m", "mm", "cm", "inch")
 
 _MISSING = object()  # "no value to show" in a ScenarioError (distinct from any TOML value)
 _REPR_MAX = 60
@@ -86,15 +90,17 @@ class Segment:
 class Environment:
     """Where the obstacles come from; exactly one kind, the other fields None/empty."""
 
-    kind: str  # "binvox" | "npy" | "boxes"
-    path: Path | None = None  # absolute, existing file (binvox, npy)
+    kind: str  # "binvox" | "npy" | "boxes" | "mesh"
+    path: Path | None = None  # absolute, existing file (binvox, npy, mesh)
     translate: tuple | None = None  # npy: (3,) metres, minimum corner
     voxel_size: float | None = None  # npy: metres per voxel edge
     boxes: list[tuple[tuple, tuple]] = field(default_factory=list)  # boxes: (min, max) corners, metres
-    bounds_min: tuple | None = None  # boxes: minimum corner of the cube covered
-    bounds_size: float | None = None  # boxes: side of that cube, metres
-    resolution: int | None = None  # boxes: voxels per side, a power of two
+    bounds_min: tuple | None = None  # boxes, mesh (None: the mesh's bounding box): minimum corner of the cube covered
+    bounds_size: float | None = None  # boxes, mesh: side of that cube, metres
+    resolution: int | None = None  # boxes, mesh: voxels per side, a power of two
     box_names: list[str | None] = field(default_factory=list)  # boxes: parallel to `boxes`
+    units: str | None = None  # mesh: the mesh file's length unit (m, mm, cm, inch)
+    fill: bool | None = None  # mesh: also fill the interior of a watertight mesh
 
 
 @dataclass
@@ -285,6 +291,8 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
         translate = c.point(c.required(env, "environment", "translate"), "environment.translate")
         voxel_size = c.positive(c.required(env, "environment", "voxel_size"), "environment.voxel_size")
         return Environment(kind=kind, path=path, translate=translate, voxel_size=voxel_size)
+    if kind == "mesh":
+        return _mesh_environment(c, env, base_dir)
 
     bounds = c.table(c.required(env, "environment", "bounds"), "environment.bounds", ("min", "size"))
     bmin = c.point(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
@@ -309,6 +317,27 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
             warnings.append(_one_line(f"{key}{label} lies entirely outside environment.bounds and has no effect"))
     return Environment(kind="boxes", boxes=boxes, bounds_min=bmin, bounds_size=bsize,
                        resolution=resolution, box_names=names)
+
+
+def _mesh_environment(c: _Checker, env: dict, base_dir: Path) -> Environment:
+    path = _env_path(c, env["mesh"], "environment.mesh", base_dir)
+    units = c.string(env.get("units", "m"), "environment.units")
+    if units not in _MESH_UNITS:
+        raise c.fail("environment.units", units, f"unknown unit; allowed: {', '.join(_MESH_UNITS)}")
+    resolution = c.pow2(c.required(env, "environment", "resolution"), "environment.resolution")
+    bmin = bsize = None
+    if "bounds" in env:
+        bounds = c.table(env["bounds"], "environment.bounds", ("min", "size"))
+        bmin = c.point(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
+        bsize = c.positive(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
+    elif resolution < 4:
+        raise c.fail("environment.resolution", resolution,
+                     "must be at least 4 without environment.bounds (the default cube is padded by one voxel)")
+    fill = env.get("fill", True)
+    if not isinstance(fill, bool):
+        raise c.fail("environment.fill", fill, f"must be true or false, got {type(fill).__name__}")
+    return Environment(kind="mesh", path=path, units=units, bounds_min=bmin, bounds_size=bsize,
+                       resolution=resolution, fill=fill)
 
 
 def _env_path(c: _Checker, value: Any, key: str, base_dir: Path) -> Path:

@@ -1,0 +1,258 @@
+"""Triangle meshes (STL, OBJ, PLY, ... anything trimesh loads) -> a conservative voxel grid.
+
+Surface: a voxel is SOLID when any point of any triangle touches it (closed voxel, faces and edges
+included). The test is the exact separating-axis test of a triangle against a box (Akenine-Moeller:
+the 3 box axes, the triangle normal, the 9 edge x axis cross products), vectorised in numpy over
+(triangle, candidate voxel) pairs, the candidates being each triangle's bounding box. Computed in voxel
+units with the box's half-side enlarged from 0.5 to 0.5 + 1e-6, which is far more than the float
+rounding of the test (~1e-12 voxel at 1024^3), so rounding can only add voxels, never drop one.
+SAT with a zero axis (degenerate triangles) never separates, so degenerate triangles are kept too.
+
+Interior (``fill``, watertight meshes only): a voxel whose centre is inside is SOLID too. Found by ray
+parity along +z from each voxel column's centre. The xy point-in-triangle test runs in exact int64
+arithmetic on vertices snapped to a 1/Q-voxel lattice, with a symbolic perturbation of the column
+point (x + e, y + e^2) that decides the ties (a ray through an edge or a vertex is counted exactly
+once). Why snapping is harmless: a voxel the surface does not touch has its centre at least 0.5 voxel
+from the surface, and snapping moves the surface by at most sqrt(3)/(2Q) < 0.5 voxel, so the inside or
+outside of such a centre does not change; a voxel whose classification could change is a surface
+voxel and SOLID anyway. The same holds for the float rounding of the crossing's z.
+
+Units: the mesh's own length unit is given (``units``); everything returned is metres.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Sequence
+
+import numpy as np
+
+from .grid import GridError, VoxelGrid, is_pow2
+
+__all__ = ["UNITS", "voxelize_mesh", "surface_voxels", "interior_voxels"]
+
+# metres per mesh unit
+UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "inch": 0.0254}
+
+_EPS = 1e-6  # voxel units added to the box's half-side in the SAT test: inclusive slack
+_CHUNK = 1 << 18  # (triangle, voxel) pairs per vectorised batch (~20 MB of temporaries per array set)
+_MAX_Q = 1 << 20  # finest snapping lattice for the fill, per voxel
+
+
+def _load(path: str):
+    try:
+        import trimesh
+    except ImportError:
+        raise GridError(f"{path}: reading meshes needs trimesh: pip install 'voxcegar[mesh]'") from None
+    if not os.path.isfile(path):
+        raise GridError(f"{path}: no such file")
+    try:
+        # process=False: the triangles exactly as in the file (merging vertices would move them by up to
+        # trimesh's merge tolerance, which the conservative surface test must not depend on).
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types (ValueError, KeyError, struct.error, ...)
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        raise GridError(f"{path}: cannot read as a mesh: {msg}") from None
+    faces = getattr(mesh, "faces", None)
+    if faces is None or len(faces) == 0:
+        raise GridError(f"{path}: empty mesh (no triangles)")
+    return trimesh, mesh
+
+
+def _pairs(lo: np.ndarray, dims: np.ndarray):
+    """Yield (tri, idx) batches enumerating, for each row t, the integer boxes lo[t] + [0, dims[t]).
+
+    lo, dims : (F, d) int64, dims >= 1. tri : (k,) row numbers; idx : (k, d) int64 indices.
+    """
+    counts = np.prod(dims, axis=1)
+    cum = np.cumsum(counts)
+    total = int(cum[-1]) if len(cum) else 0
+    starts = cum - counts
+    d = dims.shape[1]
+    for a in range(0, total, _CHUNK):
+        g = np.arange(a, min(total, a + _CHUNK), dtype=np.int64)
+        t = np.searchsorted(cum, g, side="right")
+        local = g - starts[t]
+        idx = np.empty((len(g), d), dtype=np.int64)
+        for axis in range(d - 1, -1, -1):
+            n = dims[t, axis]
+            idx[:, axis] = lo[t, axis] + local % n
+            local //= n
+        yield t, idx
+
+
+def surface_voxels(tri: np.ndarray, resolution: int, occ: np.ndarray | None = None) -> np.ndarray:
+    """Mark every voxel of an n^3 grid that a triangle touches (exact SAT, inclusive).
+
+    tri : (F, 3, 3) float, vertices in voxel units (voxel (i, j, k) is [i, i+1] x [j, j+1] x [k, k+1]).
+    Returns occ : (n, n, n) bool (the given one, or a new one), with the touched voxels set.
+    """
+    n = resolution
+    if occ is None:
+        occ = np.zeros((n, n, n), dtype=bool)
+    h = 0.5 + _EPS
+    tmin = np.clip(tri.min(axis=1), -2.0, n + 1.0)
+    tmax = np.clip(tri.max(axis=1), -2.0, n + 1.0)
+    # voxel i overlaps [tmin, tmax] (closed) iff i + 1 >= tmin and i <= tmax
+    lo = np.maximum(np.ceil(tmin - 1.0 - _EPS), 0).astype(np.int64)
+    hi = np.minimum(np.floor(tmax + _EPS), n - 1).astype(np.int64)
+    keep = np.all(hi >= lo, axis=1)
+    tri, lo, hi = tri[keep], lo[keep], hi[keep]
+    if not len(tri):
+        return occ
+    e = np.stack([tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 1], tri[:, 0] - tri[:, 2]], axis=1)  # (F, 3, 3)
+    normal = np.cross(e[:, 0], e[:, 1])
+    nr = h * np.abs(normal).sum(axis=1)
+    for t, idx in _pairs(lo, hi - lo + 1):
+        v = tri[t] - (idx + 0.5)[:, None, :]  # (k, 3 vertices, 3) relative to the voxel centre
+        sep = np.abs(np.einsum("kj,kj->k", normal[t], v[:, 0])) > nr[t]
+        et = e[t]
+        vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]  # (k, 3)
+        for i in range(3):
+            ex, ey, ez = et[:, i, 0:1], et[:, i, 1:2], et[:, i, 2:3]  # (k, 1)
+            for p, r in ((ez * vy - ey * vz, np.abs(ez) + np.abs(ey)),   # edge x X
+                         (ex * vz - ez * vx, np.abs(ez) + np.abs(ex)),   # edge x Y
+                         (ey * vx - ex * vy, np.abs(ey) + np.abs(ex))):  # edge x Z
+                r = h * r[:, 0]
+                p0, p1, p2 = p[:, 0], p[:, 1], p[:, 2]  # (column-wise: faster than p.min(axis=1))
+                sep |= (np.minimum(np.minimum(p0, p1), p2) > r) | (np.maximum(np.maximum(p0, p1), p2) < -r)
+        # (the 3 box-face axes are implied by the candidate range, which is inclusive by _EPS)
+        hit = idx[~sep]
+        occ[hit[:, 0], hit[:, 1], hit[:, 2]] = True
+    return occ
+
+
+def _orient_sign(ax, ay, bx, by, px, py) -> tuple[np.ndarray, np.ndarray]:
+    """Sign of the edge function of a->b at p, perturbed to p + (e, e^2); all int64, exact."""
+    dx, dy = bx - ax, by - ay
+    w = dx * (py - ay) - dy * (px - ax)
+    s = np.sign(w)
+    tie = s == 0
+    s[tie] = np.where(dy[tie] != 0, -np.sign(dy[tie]), np.sign(dx[tie]))
+    return s, w
+
+
+def interior_voxels(tri: np.ndarray, resolution: int) -> np.ndarray | None:
+    """Voxels of an n^3 grid whose centre is inside a closed mesh (ray parity along +z).
+
+    tri : (F, 3, 3) float, voxel units. Returns (n, n, n) bool, or None when the coordinates are too
+    large for exact int64 arithmetic (more than 2^28 voxels from the grid).
+    """
+    n = resolution
+    # crossings below every centre toggle nothing (those above the grid still count); a float bounding
+    # box with a margin of one voxel (more than the snapping moves anything) preselects the triangles
+    keep = tri[:, :, 2].max(axis=1) > 0.0
+    keep &= np.all((tri[:, :, :2].max(axis=1) > -1.0) & (tri[:, :, :2].min(axis=1) < n + 1.0), axis=1)
+    tri = tri[keep]
+    toggles = np.zeros((n, n, n + 1), dtype=bool)  # [i, j, m]: a crossing above the lowest m centres
+    if len(tri):
+        big = max(float(np.abs(tri[:, :, :2]).max()), float(n)) + 1.0
+        if big > 2.0 ** 28:
+            return None
+        q = min(_MAX_Q, 1 << int(math.floor(math.log2(2.0 ** 29 / big))))  # |coords| * q <= 2^29: no overflow
+        xy = np.rint(tri[:, :, :2] * q).astype(np.int64)  # (F, 3, 2)
+        # candidate columns from the snapped coordinates: centre i*q + q/2 within [min, max]
+        lo = np.maximum(-((q // 2 - xy.min(axis=1)) // q), 0)
+        hi = np.minimum((xy.max(axis=1) - q // 2) // q, n - 1)
+        ok = np.all(hi >= lo, axis=1)
+        tri, xy, lo, hi = tri[ok], xy[ok], lo[ok], hi[ok]
+        z = tri[:, :, 2]
+        for t, idx in _pairs(lo, hi - lo + 1):
+            px = idx[:, 0] * q + q // 2
+            py = idx[:, 1] * q + q // 2
+            x0, y0 = xy[t, 0, 0], xy[t, 0, 1]
+            x1, y1 = xy[t, 1, 0], xy[t, 1, 1]
+            x2, y2 = xy[t, 2, 0], xy[t, 2, 1]
+            s0, w0 = _orient_sign(x1, y1, x2, y2, px, py)  # opposite vertex 0
+            s1, w1 = _orient_sign(x2, y2, x0, y0, px, py)
+            s2, w2 = _orient_sign(x0, y0, x1, y1, px, py)
+            inside = ((s0 > 0) & (s1 > 0) & (s2 > 0)) | ((s0 < 0) & (s1 < 0) & (s2 < 0))
+            inside &= (w0 + w1 + w2) != 0  # (never false when inside: a zero-area projection has mixed signs)
+            if not inside.any():
+                continue
+            t, idx = t[inside], idx[inside]
+            w = np.stack([w0[inside], w1[inside], w2[inside]], axis=1).astype(float)
+            zc = (w * z[t]).sum(axis=1) / w.sum(axis=1)  # a convex combination: within the triangle
+            m = np.clip(np.ceil(zc - 0.5), 0, n).astype(np.int64)  # centres k + 0.5 < zc
+            flat = (idx[:, 0] * n + idx[:, 1]) * (n + 1) + m
+            u, c = np.unique(flat, return_counts=True)
+            toggles.reshape(-1)[u[c % 2 == 1]] ^= True
+    # voxel k is inside iff an odd number of crossings lie above its centre (m > k)
+    above = np.logical_xor.accumulate(toggles[:, :, ::-1], axis=2)[:, :, ::-1]
+    return np.ascontiguousarray(above[:, :, 1:])
+
+
+def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 128,
+                  bounds_min: Sequence[float] | None = None, bounds_size: float | None = None,
+                  fill: bool = True) -> tuple[VoxelGrid, list[str]]:
+    """A mesh file -> a conservative n^3 grid (n = ``resolution``) and notes on what was done.
+
+    units : the mesh's length unit (m, mm, cm, inch); bounds_min (3,) and bounds_size, metres: the cube
+    covered (default: the mesh's bounding box made a cube and padded by one voxel on each side).
+    Every voxel the surface touches is SOLID; with ``fill`` and a watertight mesh, so is every voxel
+    whose centre is inside. Raises GridError (one line, naming the file) on any problem.
+    """
+    path = str(path)
+    if units not in UNITS:
+        raise GridError(f"{path}: units = {units!r}: unknown; use one of {', '.join(UNITS)}")
+    if not (isinstance(resolution, int) and is_pow2(resolution)):
+        raise GridError(f"{path}: resolution = {resolution!r}: must be a power of two")
+    if (bounds_min is None) != (bounds_size is None):
+        raise GridError(f"{path}: give both bounds_min and bounds_size, or neither")
+    trimesh, mesh = _load(path)
+    tri = np.asarray(mesh.triangles, dtype=float) * UNITS[units]  # (F, 3, 3) metres
+    if not np.all(np.isfinite(tri)):
+        raise GridError(f"{path}: the mesh has non-finite vertex coordinates")
+    mlo, mhi = tri.reshape(-1, 3).min(axis=0), tri.reshape(-1, 3).max(axis=0)
+    notes = [f"mesh of {len(tri)} triangles, {units}; bounding box {_fmt(mlo)} .. {_fmt(mhi)} m"]
+    n = resolution
+    if bounds_min is None:
+        extent = float((mhi - mlo).max())
+        if not extent > 0:
+            raise GridError(f"{path}: the mesh is a single point (zero extent); give bounds")
+        if n < 4:
+            raise GridError(f"{path}: resolution = {n}: at least 4 is needed without bounds "
+                            f"(the cube is padded by one voxel on each side)")
+        size = extent * n / (n - 2)
+        origin = (mlo + mhi) / 2 - size / 2
+        notes.append(f"bounds: the bounding box made a cube of side {size:.6g} m from {_fmt(origin)}, "
+                     f"padded by one voxel")
+    else:
+        origin = np.asarray(bounds_min, dtype=float).reshape(3)
+        size = float(bounds_size)
+        if not (np.all(np.isfinite(origin)) and math.isfinite(size) and size > 0):
+            raise GridError(f"{path}: bounds must be finite with a positive size")
+        top = origin + size
+        if np.any(mhi < origin) or np.any(mlo > top):
+            raise GridError(f"{path}: the mesh (bounding box {_fmt(mlo)} .. {_fmt(mhi)} m) lies entirely "
+                            f"outside the bounds {_fmt(origin)} .. {_fmt(top)} m (check units = {units!r})")
+        if np.any(mlo < origin) or np.any(mhi > top):
+            notes.append(f"warning: the mesh (bounding box {_fmt(mlo)} .. {_fmt(mhi)} m) extends outside the "
+                         f"bounds {_fmt(origin)} .. {_fmt(top)} m; the part outside is not in the grid "
+                         f"(space outside counts as free)")
+    vs = size / n
+    tv = (tri - origin) / vs  # voxel units
+    occ = surface_voxels(tv, n)
+    n_surface = int(np.count_nonzero(occ))
+    if fill:
+        solid = trimesh.Trimesh(vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3),
+                                process=True)  # merged vertices, for the edge topology only
+        if not solid.is_watertight:
+            notes.append("not watertight: interior not filled (surface voxels only)")
+        else:
+            inner = interior_voxels(tv, n)
+            if inner is None:
+                notes.append("interior not filled: coordinates too far from the grid for exact arithmetic")
+            else:
+                occ |= inner
+                notes.append(f"watertight: interior filled ({int(np.count_nonzero(occ)) - n_surface} "
+                             f"voxels inside besides the surface)")
+    notes.append(f"voxelised at {n}^3 (voxel {vs:.4g} m): {n_surface} surface voxels, conservatively")
+    if not occ.any():
+        notes.append("warning: no voxel is SOLID (no triangle reaches into the bounds)")
+    return VoxelGrid(occ, origin, float(size)), notes
+
+
+def _fmt(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in np.asarray(v).tolist()) + "]"
