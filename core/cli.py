@@ -156,7 +156,8 @@ def _verify(args: argparse.Namespace) -> int:
         raise _InputError(f"{'command line' if args.base is not None else args.scenario}: verify.base = {base}: "
                           f"above Max-resolution {grid.resolution}")
     problem = prepare(scenario, grid)
-    problem.notes = notes + problem.notes
+    problem.warnings += [n.split("warning:", 1)[1].strip() for n in notes if n.startswith("warning:")]
+    problem.notes = [n for n in notes if not n.startswith("warning:")] + problem.notes
 
     console = _console(args.quiet)
     tty = sys.stdout.isatty() and not args.quiet
