@@ -33,6 +33,7 @@ or on the timeout is UNKNOWN with the depth reached; never SAFE.
 from __future__ import annotations
 
 import itertools
+import threading
 import time
 from typing import Any, Optional
 
@@ -521,23 +522,55 @@ class BmcBackend(Backend):
               progress: Optional[ProgressFn] = None) -> CheckResult:
         from pysmt.environment import Environment, pop_env, push_env
         model.validate()
-        env = Environment()
-        push_env(env)
-        try:
-            return _Run(self, model, env, timeout, progress).run()
-        finally:
-            pop_env()
+        width, bounds = model_width(model)
+        key = (_transition_key(model), width, self.opts["solver"])
+        with _PATH_LOCK:
+            global _PATH
+            path = _PATH if _PATH is not None and _PATH.key == key else None
+            if path is None:
+                path = _PATH = _Path(key, Environment())
+            path.checks += 1
+            push_env(path.env)
+            try:
+                return _Run(self, model, path, width, bounds, timeout, progress).run()
+            finally:
+                pop_env()
+
+
+class _Path:
+    """The base solver and its unrolled path, kept for the next check with the same transition part.
+
+    The refinement loop changes only the environment between checks: the path
+    s_0..s_k (init, transitions, domains) is asserted once and reused; each check
+    adds its own bad-state copy under a fresh activation literal and retires it
+    (asserts the literal false) when it is done.
+    """
+
+    def __init__(self, key: Any, env: Any) -> None:
+        self.key = key
+        self.env = env
+        self.solver: Any = None
+        self.states: list[dict[str, Any]] = []
+        self.inputs: list[dict[str, Any]] = []
+        self.checks = 0
+
+
+_PATH: Optional[_Path] = None
+_PATH_LOCK = threading.Lock()
 
 
 class _Run:
     """One check: the two incremental solvers and their unrollings."""
 
-    def __init__(self, backend: BmcBackend, model: Model, env: Any,
+    def __init__(self, backend: BmcBackend, model: Model, path: _Path, width: int, bounds: _Bounds,
                  timeout: Optional[float], progress: Optional[ProgressFn]) -> None:
         self.b = backend
         self.model = model
-        self.env = env
-        self.mgr = env.formula_manager
+        self.path = path
+        self.env = path.env
+        self.mgr = path.env.formula_manager
+        self.width, self.bounds = width, bounds
+        self.tag = path.checks
         self.progress = progress
         self.t0 = time.perf_counter()
         self.deadline = None if timeout is None else self.t0 + timeout
@@ -639,7 +672,7 @@ class _Run:
     def run(self) -> CheckResult:
         model, m = self.model, self.mgr
         te = time.perf_counter()
-        width, self.bounds = model_width(model)
+        width = self.width
         self.stats["width"] = width
         self.tr = Translator(model, m, width, self.bounds)
         for v in self.svars:
@@ -655,20 +688,33 @@ class _Run:
             self.stats["threshold_seconds"] = time.perf_counter() - td
             self.stats["threshold"] = diameter
 
-        # base solver: path s_0..s_k and one copy (S*, I*) of the bad condition
-        self.base = base = self._solver()
-        self.states = [self.tr.frame("s0", self.svars)]
-        self.inputs: list[dict[str, Any]] = []
+        # base solver: path s_0..s_k (reused across checks) and this check's copy (S*, I*) of
+        # the bad condition, enabled by the literal self.act
+        path = self.path
+        self.stats["path_reused"] = path.solver is not None
+        self.stats["path_steps_reused"] = max(0, len(path.states) - 1)
+        if path.solver is None:
+            path.solver = self._solver()
+            path.states.append(self.tr.frame("s0", self.svars))
+            for f in self._init(path.states[0]) + self.tr.domain(path.states[0]):
+                path.solver.add_assertion(f)
+        self.base = base = path.solver
+        self.states, self.inputs = path.states, path.inputs
         self.links: list[Any] = []
-        for f in self._init(self.states[0]) + self.tr.domain(self.states[0]):
-            base.add_assertion(f)
-        self.star_s = self.tr.frame("bs", self.svars)
-        self.star_i = self.tr.frame("bi", self.ivars)
+        self.act = m.FreshSymbol(template=f"check{self.tag}_%d")
+        self.star_s = self.tr.frame(f"bs{self.tag}", self.svars)
+        self.star_i = self.tr.frame(f"bi{self.tag}", self.ivars)
         bad, self.bad_parts = self._bad(self.star_s, self.star_i)
-        for f in self.tr.domain(self.star_s) + self.tr.domain(self.star_i) + [bad]:
-            base.add_assertion(f)
+        base.add_assertion(m.Implies(self.act, m.And(self.tr.domain(self.star_s) + self.tr.domain(self.star_i)
+                                                     + [bad])))
         self.stats["encode_seconds"] = time.perf_counter() - te
+        try:
+            return self._loop(diameter)
+        finally:
+            base.add_assertion(m.Not(self.act))  # retire this check's copy
 
+    def _loop(self, diameter: Optional[int]) -> CheckResult:
+        m = self.mgr
         self.step = None
         self.us: list[dict[str, Any]] = []
         self.ui: list[dict[str, Any]] = []
@@ -736,7 +782,7 @@ class _Run:
             self.states.append(s_n)
         while len(self.links) <= depth:
             k = len(self.links)
-            link = m.FreshSymbol(template=f"link{k}_%d")
+            link = m.FreshSymbol(template=f"link{self.tag}_{k}_%d")
             self.base.add_assertion(m.Implies(link, self._same(self.star_s, self.states[k])))
             self.links.append(link)
 
@@ -745,18 +791,18 @@ class _Run:
         m = self.mgr
         self._last = (lo, hi)
         if lo == hi:
-            return self._solve(self.base, [self.links[lo]], "base")
-        sel = m.FreshSymbol(template=f"range{lo}_{hi}_%d")
+            return self._solve(self.base, [self.act, self.links[lo]], "base")
+        sel = m.FreshSymbol(template=f"range{self.tag}_{lo}_{hi}_%d")
         self.base.add_assertion(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
-        return self._solve(self.base, [sel], "base")
+        return self._solve(self.base, [self.act, sel], "base")
 
     def _step_due(self, k: int, diameter: Optional[int]) -> bool:
         """Interleave: k = 0 always; later step cases while they cost at most a share of the base case."""
         if k == 0:
             return True
+        if diameter is not None:  # the threshold closes anyway: k > 0 would only cost time
+            return False
         spent = self.stats.get("step_seconds", 0.0) + self.stats.get("step_encode_seconds", 0.0)
-        if diameter is not None:  # the threshold will close anyway: induction gets a quarter of the time
-            return spent <= 0.25 * self.stats.get("base_seconds", 0.0)
         return k < 3 or spent <= self.stats.get("base_seconds", 0.0)
 
     def _step_closes(self, k: int) -> bool:
@@ -764,7 +810,7 @@ class _Run:
         if k == 0:
             # D(u) & Bad(u, i): exactly the base solver's bad copy without a link (its path
             # part is satisfiable: every state before a counterexample has a successor)
-            return not self._solve(self.base, [], "step")
+            return not self._solve(self.base, [self.act], "step")
         if self.step is None:
             self.step = self._solver()
         while len(self.us) <= k:

@@ -295,3 +295,21 @@ def test_safe_scenario_is_proved_with_its_proof_kind():
     pp, verify = _examples()
     o = verify(pp / "safe.toml", base=64, max_res=64, backend="bmc")
     assert o.verdict is Verdict.SAFE and o.proof in ("k-induction", "completeness-threshold")
+
+
+def test_the_path_is_reused_across_checks_with_the_same_transitions():
+    x = Var("x")
+
+    def build(inv):
+        return Model("reuse", {"x": IntType(0, 30)}, inputs={"d": IntType(0, 2)}, init={"x": (Const(0),)},
+                     next={"x": (Ite(x.lt(30), x + 1, x),)}, invariants={"inv": inv})
+
+    runs = [(x.ne(12), 13), ((x + Var("d")).lt(31), None), (x.ne(20), 21), ((x + Var("d")).ne(5), 4)]
+    for i, (inv, length) in enumerate(runs):
+        res = BmcBackend().check(build(inv))
+        if i:
+            assert res.stats["path_reused"]
+        if length is None:
+            assert res.verdict is Verdict.SAFE
+        else:
+            assert res.verdict is Verdict.UNSAFE and res.trace.length == length
