@@ -523,12 +523,14 @@ class BmcBackend(Backend):
         from pysmt.environment import Environment, pop_env, push_env
         model.validate()
         width, bounds = model_width(model)
-        key = (_transition_key(model), width, self.opts["solver"])
+        key = (_transition_key(model), self.opts["solver"])
         with _PATH_LOCK:
             global _PATH
-            path = _PATH if _PATH is not None and _PATH.key == key else None
+            # a wider path than this model needs is still exact (no subexpression overflows)
+            path = _PATH if _PATH is not None and _PATH.key == key and _PATH.width >= width else None
             if path is None:
-                path = _PATH = _Path(key, Environment())
+                path = _PATH = _Path(key, Environment(), width + 2)  # room for later checks
+            width = path.width
             path.checks += 1
             push_env(path.env)
             try:
@@ -546,9 +548,10 @@ class _Path:
     (asserts the literal false) when it is done.
     """
 
-    def __init__(self, key: Any, env: Any) -> None:
+    def __init__(self, key: Any, env: Any, width: int) -> None:
         self.key = key
         self.env = env
+        self.width = width
         self.solver: Any = None
         self.states: list[dict[str, Any]] = []
         self.inputs: list[dict[str, Any]] = []
