@@ -304,7 +304,7 @@ def test_the_path_is_reused_across_checks_with_the_same_transitions():
         return Model("reuse", {"x": IntType(0, 30)}, inputs={"d": IntType(0, 2)}, init={"x": (Const(0),)},
                      next={"x": (Ite(x.lt(30), x + 1, x),)}, invariants={"inv": inv})
 
-    runs = [(x.ne(12), 13), ((x + Var("d")).lt(31), None), (x.ne(20), 21), ((x + Var("d")).ne(5), 4)]
+    runs = [(x.ne(12), 13), ((x + Var("d")).lt(33), None), (x.ne(20), 21), ((x + Var("d")).ne(5), 4)]
     for i, (inv, length) in enumerate(runs):
         res = BmcBackend().check(build(inv))
         if i:
