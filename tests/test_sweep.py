@@ -124,7 +124,7 @@ def test_missing_dask_extra_is_a_clear_error(tmp_path, capsys, monkeypatch):
 @pytest.fixture(scope="module")
 def local_cluster():
     distributed = pytest.importorskip("distributed", reason="the dask extra is not installed")
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None)
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0")
     yield cluster
     cluster.close()
 
