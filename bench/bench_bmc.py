@@ -1,0 +1,155 @@
+"""Benchmark the bmc backend on the pick-and-place scenarios (tables I and II of the paper).
+
+Rows:
+  * table I    collision.toml, direct runs (Base = Max) at Max 2 .. 128
+  * table II   collision.toml, the workflow at Max 128 from Base 2 .. 64
+  * safe       safe.toml at Max 64 and 128: the workflow from Base 2 and the direct run
+Per run: verdict, proof kind and the k it closed at, counterexample length (and the
+explicit backend's, as the reference), checks, refinements, wall time, solver time
+and solver calls summed over the checks, the deepest depth reached.
+
+A run that hits the time limit ends UNKNOWN with its limit; larger direct runs are
+then skipped. Prints a table and writes CSV to bench/results/.
+
+    .venv/bin/python bench/bench_bmc.py [--timeout 300] [--solver z3] [--tables I,II,safe]
+        [--quick] [--no-reference] [-o search=doubling]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import sys
+import time
+from pathlib import Path
+
+from voxcegar.core import plugins
+from voxcegar.core.environment import load_grid, max_grid
+from voxcegar.core.loop import prepare, run
+from voxcegar.core.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples" / "pick_and_place"
+RESULTS = ROOT / "bench" / "results"
+FIELDS = ["table", "scenario", "solver", "base", "max", "verdict", "proof", "k", "length", "explicit_length",
+          "checks", "refinements", "wall_s", "solver_s", "solver_calls", "depth_max", "explicit_wall_s",
+          "note"]
+
+
+def series(tables: list[str], quick: bool) -> list[tuple[str, str, list[tuple[int, int]]]]:
+    """(table, scenario file, [(base, max), ...] in growing order)."""
+    top = 64 if quick else 128
+    out = []
+    if "I" in tables:
+        out.append(("I", "collision.toml", [(r, r) for r in (2, 4, 8, 16, 32, 64, 128) if r <= top]))
+    if "II" in tables:
+        out.append(("II", "collision.toml", [(b, top) for b in (2, 4, 8, 16, 32, 64) if b < top]))
+    if "safe" in tables:
+        for mx in (64, 128) if not quick else (64,):
+            out.append(("safe", "safe.toml", [(2, mx), (mx, mx)]))
+    return out
+
+
+def _problem(scen_path: Path, mx: int, cache: dict):
+    key = (scen_path, mx)
+    if key not in cache:
+        scenario = load_scenario(scen_path)
+        grid, _ = load_grid(scenario.environment)
+        grid, _ = max_grid(grid, mx, "bench")
+        cache[key] = prepare(scenario, grid)
+    return cache[key]
+
+
+def one(scen_path: Path, base: int, mx: int, timeout: float, opts: dict, reference: bool,
+        cache: dict) -> dict:
+    problem = _problem(scen_path, mx, cache)
+    backend_cls = plugins.get_backend("bmc")
+    backend = backend_cls(**opts)
+    enc = plugins.get_encoding(backend_cls.preferred_encoding)()
+    t0 = time.perf_counter()
+    out = run(problem, backend, plugins.get_refiner("single")(), enc, base, timeout=timeout)
+    wall = time.perf_counter() - t0
+    its = out.iterations
+    last = its[-1].stats if its else {}
+    row = {
+        "verdict": out.verdict.value, "proof": out.proof or "",
+        "k": last.get("k", "") if out.proof else "",
+        "length": out.counterexample.length if out.counterexample and out.verdict.value == "unsafe" else "",
+        "checks": len(its), "refinements": out.refinements, "wall_s": round(wall, 3),
+        "solver_s": round(sum(float(i.stats.get("solver_seconds", 0.0)) for i in its), 3),
+        "solver_calls": sum(int(i.stats.get("solver_calls", 0)) for i in its),
+        "depth_max": max((int(i.stats.get("depth", 0)) for i in its), default=0),
+        "note": (out.reason or "")[:120].replace("\n", " "),
+    }
+    if reference:
+        ex = plugins.get_backend("explicit")()
+        t1 = time.perf_counter()
+        ref = run(problem, ex, plugins.get_refiner("single")(),
+                  plugins.get_encoding(type(ex).preferred_encoding)(), base, timeout=timeout)
+        row["explicit_wall_s"] = round(time.perf_counter() - t1, 3)
+        row["explicit_length"] = ref.counterexample.length if ref.verdict.value == "unsafe" else ref.verdict.value
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--timeout", type=float, default=300.0, help="per run, seconds (default 300)")
+    ap.add_argument("--solver", default="z3")
+    ap.add_argument("--tables", default="I,II,safe")
+    ap.add_argument("--quick", action="store_true", help="Max 64 only")
+    ap.add_argument("--no-reference", action="store_true", help="do not run explicit for the reference length")
+    ap.add_argument("--option", "-o", action="append", default=[], metavar="KEY=VALUE", help="backend option")
+    ap.add_argument("--out", type=Path, default=None, help="CSV path (default bench/results/bmc-<time>.csv)")
+    args = ap.parse_args(argv)
+    opts = dict(o.split("=", 1) for o in args.option)
+    opts["solver"] = args.solver
+    ok, detail = plugins.get_backend("bmc").availability()
+    print(f"bmc: {detail}; options {opts}", file=sys.stderr)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out_path = args.out or RESULTS / f"bmc-{_dt.datetime.now():%Y%m%d-%H%M%S}.csv"
+    rows = []
+    cache: dict = {}
+    with open(out_path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w.writeheader()
+        for table, scen, points in series(args.tables.split(","), args.quick):
+            stop = None
+            for base, mx in points:
+                row = {"table": table, "scenario": scen, "solver": args.solver, "base": base, "max": mx}
+                if stop:
+                    row.update({"verdict": "skipped", "note": stop})
+                else:
+                    row.update(one(EXAMPLES / scen, base, mx, args.timeout, opts, not args.no_reference, cache))
+                    if row["verdict"] == "unknown" and table == "I":
+                        stop = f"after Max {mx} ended unknown"
+                rows.append(row)
+                w.writerow(row)
+                fh.flush()
+                print(_line(row), flush=True)
+    print(f"\nCSV: {out_path}")
+    print(_table(rows))
+    return 0
+
+
+def _line(r: dict) -> str:
+    return (f"{r['table']:>5} {r['scenario']:<15} base {r['base']:>3} max {r['max']:>3}: "
+            f"{r.get('verdict', '')} {r.get('proof', '')} k={r.get('k', '')} len {r.get('length', '')} "
+            f"(explicit {r.get('explicit_length', '')}) checks {r.get('checks', '')} "
+            f"wall {r.get('wall_s', '')} s solver {r.get('solver_s', '')} s / {r.get('solver_calls', '')} calls "
+            f"{r.get('note', '')}")
+
+
+def _table(rows: list[dict]) -> str:
+    cols = ["table", "scenario", "base", "max", "verdict", "proof", "k", "length", "explicit_length", "checks",
+            "refinements", "wall_s", "solver_s", "solver_calls", "depth_max", "explicit_wall_s"]
+    head = ["tbl", "scenario", "base", "max", "verdict", "proof", "k", "len", "expl len", "checks", "refs",
+            "wall s", "solver s", "calls", "depth", "expl s"]
+    data = [[str(r.get(c, "")) for c in cols] for r in rows]
+    widths = [max(len(h), *(len(d[i]) for d in data)) if data else len(h) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*d) for d in data])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
