@@ -255,10 +255,10 @@ class ExplicitBackend(Backend):
         while chain[-1][0] in parent:
             p, i = parent[chain[-1][0]]
             chain.append((p, i))
-        # chain[j] = (state, input index that led *into* the state after it); reverse it
+        # after reversing, chain[j] = (state j, index of the next-input that leads from it to state j + 1)
         chain.reverse()
         states = [k for k, _ in chain]
-        via = [i for _, i in chain[1:]]
+        via = [i for _, i in chain[:-1]]
         steps = []
         for j, k in enumerate(states):
             vals = {v: int(c[0]) for v, c in decode(np.array([k], dtype=np.int64)).items()}

@@ -110,3 +110,13 @@ CORPUS = [
     ("two_invariants_unsafe", two_invariants_unsafe, Verdict.UNSAFE, 5),
     ("trivially_safe", trivially_safe, Verdict.SAFE, None),
 ]
+
+
+def input_driven_next_unsafe() -> Model:
+    # p advances only when the input d is 1: p = 3 first at step 3 -> length 4
+    return Model("input_driven_next_unsafe", {"p": IntType(0, 5)}, inputs={"d": IntType(0, 1)},
+                 init={"p": (Const(0),)}, next={"p": (Case(((p.lt(5), p + d),), p),)},
+                 invariants={"not_three": p.ne(3)})
+
+
+CORPUS.append(("input_driven_next_unsafe", input_driven_next_unsafe, Verdict.UNSAFE, 4))
