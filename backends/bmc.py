@@ -645,17 +645,31 @@ class _Run:
         env = {**s, **i}
         memo: dict[Any, Any] = {}
         out = []
+        escapes = []
         for v in self.svars:
             opts = self.model.next[v]
             target = s2[v]
-            bool_var = isinstance(self.model.state[v], BoolType)
+            t = self.model.state[v]
+            bool_var = isinstance(t, BoolType)
             eqs = []
             for o in opts:
                 x = self.tr.term(o, env, memo)
                 x = self.tr.as_bool(x) if bool_var else self.tr.as_int(x)
                 eqs.append(self._eq(target, x))
+                if not bool_var:
+                    lo, hi = _type_range(t)
+                    blo, bhi = self.bounds(o)
+                    if blo < lo or bhi > hi:
+                        escapes.append(m.Or(m.BVSLT(x, self.tr.c(lo)), m.BVSLT(self.tr.c(hi), x)))
             out.append(eqs[0] if len(eqs) == 1 else m.Or(eqs))
-        return out
+        if not escapes:
+            return out
+        # Totality: from a state where some option leaves its range (a model error the bad
+        # condition reports) the path stutters instead of ending, so a path formula of any
+        # length stays satisfiable and a range query over depths lo..hi cannot be vacuous.
+        # Stuttering adds no new states, so the reachable states and their depths are unchanged.
+        esc = m.Or(escapes)
+        return [m.Implies(esc, self._same(s2, s)), m.Implies(m.Not(esc), m.And(out))]
 
     def _init(self, s: dict[str, Any]) -> list[Any]:
         m = self.mgr

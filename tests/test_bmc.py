@@ -313,3 +313,14 @@ def test_the_path_is_reused_across_checks_with_the_same_transitions():
             assert res.verdict is Verdict.SAFE
         else:
             assert res.verdict is Verdict.UNSAFE and res.trace.length == length
+
+
+def test_a_range_error_inside_a_doubling_window_is_still_found():
+    # every run dies at x = 5 (x + 1 leaves 0..5): a path formula without stuttering would be
+    # unsatisfiable beyond depth 5 and a depth-range query up to 6 would wrongly find nothing
+    x = Var("x")
+    m = Model("dead_end", {"x": IntType(0, 5)}, init={"x": (Const(0),)}, next={"x": (x + 1,)},
+              invariants={"ok": x.ge(0)})
+    for opts in ({"search": "doubling"}, {"search": "doubling", "threshold": False}, {}):
+        with pytest.raises(ValueError, match="leaves its range"):
+            BmcBackend(**opts).check(m)
