@@ -134,7 +134,7 @@ def _orient_sign(ax, ay, bx, by, px, py) -> tuple[np.ndarray, np.ndarray]:
 
 
 def interior_voxels(tri: np.ndarray, resolution: int) -> np.ndarray | None:
-    """Voxels of an n^3 grid whose centre is inside a closed mesh (ray parity along +z).
+    """Voxels of an n^3 grid whose centre is inside a closed mesh (ray parity or nonzero winding along +z).
 
     tri : (F, 3, 3) float, voxel units. Returns (n, n, n) bool, or None when the coordinates are too
     large for exact int64 arithmetic (more than 2^28 voxels from the grid).
@@ -146,6 +146,9 @@ def interior_voxels(tri: np.ndarray, resolution: int) -> np.ndarray | None:
     keep &= np.all((tri[:, :, :2].max(axis=1) > -1.0) & (tri[:, :, :2].min(axis=1) < n + 1.0), axis=1)
     tri = tri[keep]
     toggles = np.zeros((n, n, n + 1), dtype=bool)  # [i, j, m]: a crossing above the lowest m centres
+    # signed crossings too (nonzero winding rule): overlapping closed bodies, where parity would call
+    # the overlap outside, stay inside; int8 holds up to 127 nested bodies
+    winding = np.zeros((n, n, n + 1), dtype=np.int8)
     if len(tri):
         big = max(float(np.abs(tri[:, :, :2]).max()), float(n)) + 1.0
         if big > 2.0 ** 28:
@@ -178,9 +181,13 @@ def interior_voxels(tri: np.ndarray, resolution: int) -> np.ndarray | None:
             flat = (idx[:, 0] * n + idx[:, 1]) * (n + 1) + m
             u, c = np.unique(flat, return_counts=True)
             toggles.reshape(-1)[u[c % 2 == 1]] ^= True
-    # voxel k is inside iff an odd number of crossings lie above its centre (m > k)
+            area = (w0[inside] + w1[inside] + w2[inside])  # twice the signed xy area: the face's z sense
+            np.add.at(winding.reshape(-1), flat, np.sign(area).astype(np.int8))
+    # voxel k is inside iff an odd number of crossings lie above its centre (m > k), or their signed
+    # sum is non-zero; the union of the two rules only adds SOLID voxels, which is the safe side
     above = np.logical_xor.accumulate(toggles[:, :, ::-1], axis=2)[:, :, ::-1]
-    return np.ascontiguousarray(above[:, :, 1:])
+    wind = np.cumsum(winding[:, :, ::-1], axis=2, dtype=np.int8)[:, :, ::-1]
+    return np.ascontiguousarray(above[:, :, 1:] | (wind[:, :, 1:] != 0))
 
 
 def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 128,

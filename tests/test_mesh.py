@@ -389,3 +389,18 @@ def test_cli_without_trimesh_says_how_to_install(tmp_path, meshes):
             f"sys.exit(main(['verify', {str(f)!r}]))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert "pip install 'voxcegar[mesh]'" in one_line_error(p)
+
+
+def test_overlapping_closed_bodies_fill_their_overlap(tmp_path):
+    """Parity alone would call the overlap of two boxes outside; the winding rule keeps it SOLID."""
+    trimesh = pytest.importorskip("trimesh")
+    from voxcegar.core.mesh import voxelize_mesh
+    a = trimesh.creation.box(extents=(0.6, 0.6, 0.6))
+    b = trimesh.creation.box(extents=(0.6, 0.6, 0.6))
+    b.apply_translation((0.3, 0.0, 0.0))
+    both = trimesh.util.concatenate([a, b])
+    f = tmp_path / "two.stl"
+    both.export(f)
+    grid, _ = voxelize_mesh(f, "m", 32, bounds_min=(-0.5, -0.5, -0.5), bounds_size=1.2, fill=True)
+    c = np.floor((np.array([0.15, 0.0, 0.0]) - grid.translate) / grid.voxel_size).astype(int)
+    assert grid.occupancy[tuple(c)], "the centre of the overlap must be SOLID"
