@@ -705,8 +705,8 @@ class _Run:
             self.stats["threshold_seconds"] = time.perf_counter() - td
             self.stats["threshold"] = diameter
 
-        # base solver: path s_0..s_k (reused across checks) and this check's copy (S*, I*) of
-        # the bad condition, enabled by the literal self.act
+        # base solver: path s_0..s_k at the bottom level (reused across checks), and in a
+        # pushed scope this check's copy (S*, I*) of the bad condition and its link literals
         path = self.path
         self.stats["path_reused"] = path.solver is not None
         self.stats["path_steps_reused"] = max(0, len(path.states) - 1)
@@ -718,17 +718,25 @@ class _Run:
         self.base = base = path.solver
         self.states, self.inputs = path.states, path.inputs
         self.links: list[Any] = []
-        self.act = m.FreshSymbol(template=f"check{self.tag}_%d")
+        self.scoped: list[Any] = []
+        self.diameter = diameter
         self.star_s = self.tr.frame(f"bs{self.tag}", self.svars)
         self.star_i = self.tr.frame(f"bi{self.tag}", self.ivars)
         bad, self.bad_parts = self._bad(self.star_s, self.star_i)
-        base.add_assertion(m.Implies(self.act, m.And(self.tr.domain(self.star_s) + self.tr.domain(self.star_i)
-                                                     + [bad])))
+        base.push()
+        self.pushed = True
+        for f in self.tr.domain(self.star_s) + self.tr.domain(self.star_i) + [bad]:
+            self._scoped(f)
         self.stats["encode_seconds"] = time.perf_counter() - te
         try:
             return self._loop(diameter)
         finally:
-            base.add_assertion(m.Not(self.act))  # retire this check's copy
+            if self.pushed:
+                base.pop()  # drop this check's copy; the path stays for the next check
+
+    def _scoped(self, f: Any) -> None:
+        self.base.add_assertion(f)
+        self.scoped.append(f)
 
     def _loop(self, diameter: Optional[int]) -> CheckResult:
         m = self.mgr
@@ -789,18 +797,29 @@ class _Run:
     def _unroll(self, depth: int) -> None:
         """Extend the base path to s_0..s_depth (with a link literal per state)."""
         m = self.mgr
-        while len(self.states) <= depth:
-            k = len(self.states) - 1
-            i_k = self.tr.frame(f"i{k}", self.ivars)
-            s_n = self.tr.frame(f"s{k + 1}", self.svars)
-            for f in self._trans(self.states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
+        if len(self.states) <= depth:
+            # the path lives below this check's scope: pop, extend (in chunks, for the next
+            # checks too), push and restore the scope
+            cap = self.diameter if self.diameter is not None else self.b.opts["max_depth"]
+            target = max(depth, min(cap, len(self.states) - 1 + 32))
+            self.base.pop()
+            self.pushed = False
+            while len(self.states) <= target:
+                k = len(self.states) - 1
+                i_k = self.tr.frame(f"i{k}", self.ivars)
+                s_n = self.tr.frame(f"s{k + 1}", self.svars)
+                for f in self._trans(self.states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
+                    self.base.add_assertion(f)
+                self.inputs.append(i_k)
+                self.states.append(s_n)
+            self.base.push()
+            self.pushed = True
+            for f in self.scoped:
                 self.base.add_assertion(f)
-            self.inputs.append(i_k)
-            self.states.append(s_n)
         while len(self.links) <= depth:
             k = len(self.links)
             link = m.FreshSymbol(template=f"link{self.tag}_{k}_%d")
-            self.base.add_assertion(m.Implies(link, self._same(self.star_s, self.states[k])))
+            self._scoped(m.Implies(link, self._same(self.star_s, self.states[k])))
             self.links.append(link)
 
     def _base_range(self, lo: int, hi: int) -> bool:
@@ -808,10 +827,10 @@ class _Run:
         m = self.mgr
         self._last = (lo, hi)
         if lo == hi:
-            return self._solve(self.base, [self.act, self.links[lo]], "base")
+            return self._solve(self.base, [self.links[lo]], "base")
         sel = m.FreshSymbol(template=f"range{self.tag}_{lo}_{hi}_%d")
-        self.base.add_assertion(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
-        return self._solve(self.base, [self.act, sel], "base")
+        self._scoped(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
+        return self._solve(self.base, [sel], "base")
 
     def _step_due(self, k: int, diameter: Optional[int]) -> bool:
         """Interleave: k = 0 always; later step cases while they cost at most a share of the base case."""
@@ -827,7 +846,7 @@ class _Run:
         if k == 0:
             # D(u) & Bad(u, i): exactly the base solver's bad copy without a link (its path
             # part is satisfiable: every state before a counterexample has a successor)
-            return not self._solve(self.base, [self.act], "step")
+            return not self._solve(self.base, [], "step")
         if self.step is None:
             self.step = self._solver()
         while len(self.us) <= k:
