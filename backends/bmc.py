@@ -594,8 +594,12 @@ class _Run:
         left = None if self.deadline is None else self.deadline - time.perf_counter()
         if left is not None and left <= 0:
             raise _Stop()
-        if left is not None and self.b.opts["solver"] == "z3":
-            solver.z3.set("timeout", max(1, int(left * 1000)))
+        # per-call limits where the solver has one (reset when none: the solver may be reused)
+        ms = None if left is None else max(1, int(left * 1000))
+        if self.b.opts["solver"] == "z3":
+            solver.z3.set("timeout", 4294967295 if ms is None else ms)
+        elif self.b.opts["solver"] == "cvc5":
+            solver.cvc5.setOption("tlimit-per", "0" if ms is None else str(ms))
         t = time.perf_counter()
         try:
             res = solver.solve(assumptions)

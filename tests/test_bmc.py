@@ -324,3 +324,19 @@ def test_a_range_error_inside_a_doubling_window_is_still_found():
     for opts in ({"search": "doubling"}, {"search": "doubling", "threshold": False}, {}):
         with pytest.raises(ValueError, match="leaves its range"):
             BmcBackend(**opts).check(m)
+
+
+@pytest.mark.parametrize("solver", ["z3", "cvc5"])
+def test_timeout_with_each_solver(solver):
+    _need(solver)
+    res = BmcBackend(solver=solver, induction=False, threshold=False).check(counter_safe(), timeout=0.2)
+    assert res.verdict is Verdict.UNKNOWN and "timeout" in res.reason
+
+
+def test_a_reused_path_forgets_the_previous_time_limit():
+    x = Var("x")
+    m = Model("long", {"x": IntType(0, 60)}, init={"x": (Const(0),)}, next={"x": (Ite(x.lt(60), x + 1, x),)},
+              invariants={"not_sixty": x.ne(60)})
+    BmcBackend(threshold=False).check(m, timeout=5)
+    res = BmcBackend(threshold=False).check(m)
+    assert res.stats["path_reused"] and res.verdict is Verdict.UNSAFE and res.trace.length == 61
