@@ -26,6 +26,12 @@ Engines, interleaved per depth k = 0, 1, 2, ...:
   state is reached by a path of length <= D and the inputs of the last step are
   free, so no counterexample at depths 0..D proves the invariants.
 
+The 0-step case is asked on the base solver itself (the bad copy without a
+link). When a threshold is known, later step cases are skipped. The base
+solver and its path are kept for the next check with the same transition part
+(the refinement loop changes only the environment): each check's bad copy lives
+in its own push/pop scope.
+
 See docs/bmc.md for the soundness arguments. A run that stops at ``max_depth``
 or on the timeout is UNKNOWN with the depth reached; never SAFE.
 """
@@ -41,7 +47,7 @@ import numpy as np
 
 from voxcegar.core.backend import Backend
 from voxcegar.core.hookspecs import hookimpl
-from voxcegar.core.model import (And, Binary, BoolType, Case, Const, EnumType, Expr, Ite, IntType,
+from voxcegar.core.model import (And, Binary, BoolType, Case, Const, Expr, Ite, IntType,
                                  Lookup, Model, Neg, Not, Or, Var, children, evaluate, free_names)
 from voxcegar.core.result import (BackendError, CheckResult, ProgressFn, Proof, Trace, Verdict,
                                   replay)

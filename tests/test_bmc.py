@@ -340,3 +340,57 @@ def test_a_reused_path_forgets_the_previous_time_limit():
     BmcBackend(threshold=False).check(m, timeout=5)
     res = BmcBackend(threshold=False).check(m)
     assert res.stats["path_reused"] and res.verdict is Verdict.UNSAFE and res.trace.length == 61
+
+
+def _probe_model(seed: int, poses: int = 160, boxes: int = 25) -> Model:
+    """A small model shaped like core/encode.py's: pose tables, probe offsets, boxes, a branch."""
+    import numpy as np
+    from voxcegar.core.model import conj, disj
+    rng = np.random.default_rng(seed)
+    pose = Var("pose")
+    pts = np.clip(np.cumsum(rng.integers(-1, 2, size=(poses, 3)), axis=0) // 2 + 20, 0, 40)
+    defines = {}
+    for ax, a in enumerate("xyz"):
+        defines[f"c{a}"] = Lookup(tuple(int(v) for v in pts[:, ax]), pose, int(pts[0, ax]))
+        defines[f"v{a}"] = Var(f"c{a}") + Var(f"o{a}")
+        defines[f"g{a}"] = Lookup((9, 4, 1, 0, 1, 4, 9), Var(f"o{a}") + 3, 99)
+    defines["reach"] = (Var("gx") + Var("gy") + Var("gz")).le(9)
+    V = [Var("vx"), Var("vy"), Var("vz")]
+    los = rng.integers(0, 40, size=(boxes, 3))
+    defines["solid"] = disj([conj([c for v, lo in zip(V, row) for c in (v.ge(int(lo)), v.le(int(lo) + 1))])
+                             for row in los])
+    mid = poses // 2
+    opts = (Case(((pose.eq(poses - 1), Const(poses - 1)), (pose.eq(mid), Const(mid + 1))), pose + 1),
+            Case(((pose.eq(poses - 1), Const(poses - 1)), (pose.eq(mid), Const(poses - 20))), pose + 1))
+    return Model("probe", {"pose": IntType(0, poses - 1)}, inputs={f"o{a}": IntType(-3, 3) for a in "xyz"},
+                 defines=defines, init={"pose": (Const(0),)}, next={"pose": opts},
+                 invariants={"no_collision": Not(And((Var("reach"), Var("solid"))))}).validate()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_probe_models_agree_with_explicit(seed):
+    m = _probe_model(seed)
+    ref = ExplicitBackend().check(m)
+    res = BmcBackend().check(m)
+    assert res.verdict is ref.verdict
+    if ref.verdict is Verdict.UNSAFE:
+        assert res.trace.length == ref.trace.length
+    res2 = BmcBackend(threshold=False, search="doubling").check(m, timeout=60)
+    assert res2.verdict in (ref.verdict, Verdict.UNKNOWN)
+    if ref.verdict is Verdict.UNSAFE:
+        assert res2.trace.length == ref.trace.length
+
+
+def test_unreachable_bad_poses_need_the_threshold_or_a_deep_induction():
+    # poses 11..49 are skipped (10 -> 50); pose 30 would be bad but is unreachable
+    pose = Var("pose")
+    m = Model("skip", {"pose": IntType(0, 59)}, init={"pose": (Const(0),)},
+              next={"pose": (Case(((pose.eq(10), Const(50)), (pose.eq(59), Const(59))), pose + 1),)},
+              invariants={"not_30": pose.ne(30)})
+    assert ExplicitBackend().check(m).verdict is Verdict.SAFE
+    thr = BmcBackend().check(m)
+    assert (thr.verdict, thr.proof, thr.stats["k"]) == (Verdict.SAFE, Proof.THRESHOLD, 20)  # 0..10, 50..59
+    ind = BmcBackend(threshold=False).check(m)
+    # the longest simple path into 30 is 11..30 (20 states): k = 20 closes
+    assert (ind.verdict, ind.proof, ind.stats["k"]) == (Verdict.SAFE, Proof.K_INDUCTION, 20)
+    assert BmcBackend(threshold=False, max_depth=19).check(m).verdict is Verdict.UNKNOWN
