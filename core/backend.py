@@ -30,14 +30,14 @@ class Backend(ABC):
         unknown = sorted(set(opts) - set(self.options))
         if unknown:
             known = ", ".join(sorted(self.options)) or "none"
-            raise ValueError(f"backend {self.name}: unknown option {unknown[0]!r} (options: {known})")
+            raise ValueError(f"backend {self.name} has no option {unknown[0]!r} (its options: {known})")
         self.opts = {k: d for k, (_, d, _) in self.options.items()}
         for k, v in opts.items():
             typ = self.options[k][0]
             try:
                 self.opts[k] = typ(v) if not isinstance(v, typ) else v
             except (TypeError, ValueError):
-                raise ValueError(f"backend {self.name}: option {k} = {v!r} is not a {typ.__name__}") from None
+                raise ValueError(f"backend {self.name}: option {k} = {v!r} is not of type {typ.__name__}") from None
 
     @classmethod
     def availability(cls) -> tuple[bool, str]:

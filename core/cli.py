@@ -53,6 +53,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--keep-files", action="store_true", help="SMV backends: keep the model and trace files")
     v.add_argument("--figure", metavar="PATH.png", help="draw the evolution of the abstract grid")
     v.add_argument("--quiet", "-q", action="store_true", help="no progress and no table, only the verdict line")
+    v.add_argument("--strict", action="store_true",
+                   help="treat warnings (motion outside the grid, unfilled mesh, unreachable segment) as errors")
 
     i = sub.add_parser("info", help="describe a grid file (binvox or npy)")
     i.add_argument("grid", help="grid file")
@@ -104,7 +106,9 @@ def _classify(exc: Exception) -> tuple[int, str]:
     from .plugins import PluginError
     from .scenario import ScenarioError
 
-    if isinstance(exc, (ScenarioError, GridError)):
+    from .motion import MotionError
+
+    if isinstance(exc, (ScenarioError, GridError, MotionError)):
         return EXIT_INPUT, str(exc)
     if isinstance(exc, PluginError):
         return EXIT_PLUGIN, str(exc)
@@ -129,6 +133,7 @@ def _verify(args: argparse.Namespace) -> int:
     from . import plugins
     from .environment import load_grid, max_grid
     from .loop import prepare, run
+    from .motion import MotionError
     from .report import build_report, render, write_json
     from .scenario import load_scenario, resolve_verify
 
@@ -136,16 +141,21 @@ def _verify(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     cfg = resolve_verify(scenario, {"base": args.base, "max": args.max, "backend": args.backend,
                                     "refine": args.refine, "encoding": args.encoding, "timeout": args.timeout})
-    backend_cls = plugins.get_backend(cfg["backend"])
-    refiner = plugins.get_refiner(cfg["refine"])()
+    given = {"backend": args.backend, "refine": args.refine, "encoding": args.encoding}
+    backend_cls = _named(scenario, given, "backend", cfg["backend"], plugins.get_backend)
+    refiner = _named(scenario, given, "refine", cfg["refine"], plugins.get_refiner)()
     encoding_name = cfg["encoding"] or backend_cls.preferred_encoding
-    encoding = plugins.get_encoding(encoding_name)()
+    encoding = _named(scenario, given, "encoding", encoding_name, plugins.get_encoding)()
     opts = _backend_options(args)
     try:
         backend = backend_cls(**opts)
     except ValueError as exc:
         raise plugins.PluginError(str(exc)) from None
     _, backend_detail = backend_cls.availability()
+    for flag, path in (("--json", args.json), ("--figure", args.figure)):
+        _check_writable(flag, path)
+    if args.figure:
+        _need("matplotlib", "--figure", "figures")
 
     grid, notes = load_grid(scenario.environment)
     src = "command line" if args.max is not None else args.scenario
@@ -155,18 +165,26 @@ def _verify(args: argparse.Namespace) -> int:
     if base > grid.resolution:
         raise _InputError(f"{'command line' if args.base is not None else args.scenario}: verify.base = {base}: "
                           f"above Max-resolution {grid.resolution}")
-    problem = prepare(scenario, grid)
+    try:
+        problem = prepare(scenario, grid)
+    except MotionError as exc:
+        raise _InputError(f"{args.scenario}: {exc}") from None
     problem.warnings += [n.split("warning:", 1)[1].strip() for n in notes if n.startswith("warning:")]
     problem.notes = [n for n in notes if not n.startswith("warning:")] + problem.notes
+    for w in problem.warnings:
+        print(f"voxcegar: warning: {w}", file=sys.stderr)
+    if args.strict and problem.warnings:
+        raise _InputError(f"{args.scenario}: --strict: {len(problem.warnings)} warning(s), the first: "
+                          f"{problem.warnings[0]}")
 
     console = _console(args.quiet)
     tty = sys.stdout.isatty() and not args.quiet
-    for w in problem.warnings:
-        print(f"voxcegar: warning: {w}", file=sys.stderr)
     progress, stop = _progress(tty, console)
+    # the time limit counts from the start of the command, loading and preparation included
+    budget = None if cfg["timeout"] is None else max(0.0, cfg["timeout"] - (time.perf_counter() - t0))
     try:
         outcome = run(problem, backend, refiner, encoding, base, paper_mode=args.paper_mode,
-                      timeout=cfg["timeout"], progress=progress, snapshots=bool(args.figure))
+                      timeout=budget, progress=progress, snapshots=bool(args.figure))
     finally:
         stop()
     report = build_report(problem, outcome, scenario=str(args.scenario), backend=backend.name,
@@ -183,6 +201,36 @@ def _verify(args: argparse.Namespace) -> int:
     else:
         render(report, console)
     return {"safe": EXIT_SAFE, "unsafe": EXIT_UNSAFE}.get(report["verdict"], EXIT_UNKNOWN)
+
+
+def _named(scenario: Any, given: dict[str, Any], key: str, name: str, pick: Any) -> Any:
+    """A plugin by name; when the name came from the scenario file, the error names file and key."""
+    from .plugins import PluginError
+    try:
+        return pick(name)
+    except PluginError as exc:
+        if given.get(key) is None and key in scenario.verify:
+            raise PluginError(f"{scenario.path}: verify.{key} = {name!r}: {exc}") from None
+        raise
+
+
+def _check_writable(flag: str, path: Optional[str]) -> None:
+    """Refuse an output path whose folder is missing or not writable before any work is done."""
+    import os
+    if path is None:
+        return
+    folder = Path(path).resolve().parent
+    if not folder.is_dir():
+        raise _InputError(f"command line: {flag} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or Path(path).is_dir():
+        raise _InputError(f"command line: {flag} {path}: cannot write there")
+
+
+def _need(module: str, feature: str, extra: str) -> None:
+    import importlib.util
+    from .plugins import PluginError
+    if importlib.util.find_spec(module) is None:
+        raise PluginError(f"{feature} needs {module}: pip install 'voxcegar[{extra}]'")
 
 
 def _verdict_line(report: dict[str, Any]) -> str:
@@ -248,6 +296,7 @@ def _info(args: argparse.Namespace) -> int:
     from .grid import GridError
 
     path = Path(args.grid)
+    _check_writable("--json", args.json)
     if not path.is_file():
         raise GridError(f"{path}: no such file")
     if path.suffix.lower() == ".npy":

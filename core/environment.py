@@ -35,8 +35,8 @@ def max_grid(grid: VoxelGrid, max_res: int | None, source: str) -> tuple[VoxelGr
     if max_res is None:
         return grid, []
     if not is_pow2(max_res):
-        raise GridError(f"{source}: max = {max_res}: must be a power of two")
+        raise GridError(f"{source}: verify.max = {max_res}: must be a power of two")
     if max_res > grid.resolution:
-        raise GridError(f"{source}: max = {max_res}: above the grid's resolution {grid.resolution}")
+        raise GridError(f"{source}: verify.max = {max_res}: above the grid's resolution {grid.resolution}")
     notes = [f"grid {grid.resolution}^3 reduced to Max {max_res}^3 by OR-pooling"] if max_res < grid.resolution else []
     return reduce_to(grid, max_res), notes

@@ -142,6 +142,9 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             out.verdict, out.proof = Verdict.SAFE, res.proof.value  # type: ignore[union-attr]
             return _finish(out, t0)
         if res.verdict is Verdict.UNKNOWN:
+            if timeout is not None and time.perf_counter() - t0 >= timeout:
+                return _finish(out, t0, reason=f"timeout after {timeout:g} s ({len(out.iterations)} checks, "
+                                               f"{a.refinements} refinements; last check: {res.reason})")
             return _finish(out, t0, reason=res.reason)
         try:
             trace = replay(model, res.trace)  # type: ignore[arg-type]

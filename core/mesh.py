@@ -246,7 +246,8 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
         solid = trimesh.Trimesh(vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3),
                                 process=True)  # merged vertices, for the edge topology only
         if not solid.is_watertight:
-            notes.append("not watertight: interior not filled (surface voxels only)")
+            notes.append("warning: the mesh is not watertight, so its interior is not filled (surface voxels only): "
+                         "a motion entirely inside it would not collide")
         else:
             inner = interior_voxels(tv, n)
             if inner is None:

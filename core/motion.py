@@ -12,6 +12,21 @@ from typing import Mapping, Sequence
 import numpy as np
 
 
+#: more poses than this is almost surely a mistaken step (and would exhaust memory)
+MAX_POSES = 200_000
+
+
+class MotionError(ValueError):
+    """The motion cannot be sampled as asked (for example, far too many poses)."""
+
+
+def count_poses(waypoints: np.ndarray, step: float) -> int:
+    """How many poses :func:`sample_polyline` makes, without making them."""
+    w = np.asarray(waypoints, dtype=float)
+    lengths = np.linalg.norm(np.diff(w, axis=0), axis=1)
+    return 1 + int(sum(max(1, int(np.ceil(l / step - 1e-9))) for l in lengths if l > 0))
+
+
 def sample_polyline(waypoints: np.ndarray, step: float) -> np.ndarray:
     """(k, 3) waypoints, metres -> (n, 3) poses at most ``step`` apart along the polyline.
 
@@ -83,6 +98,10 @@ def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
     A successor starts where its predecessor ends, so the predecessor's last pose
     leads to the successor's second pose (its first would repeat the position).
     """
+    total = sum(count_poses(w, step) for _, w in segments)
+    if total > MAX_POSES:
+        raise MotionError(f"motion.step = {step!r}: gives {total} poses, over the limit of {MAX_POSES}; "
+                          f"increase the step")
     names = [n for n, _ in segments]
     order = [start] + [n for n in names if n != start]  # the start segment's first pose is pose 0
     wp = dict(segments)

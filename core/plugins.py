@@ -53,7 +53,10 @@ def load_plugins() -> None:
         pm.load_setuptools_entrypoints("voxcegar")
     elif allow.strip():
         for ep_name in (a.strip() for a in allow.split(",") if a.strip()):
-            pm.load_setuptools_entrypoints("voxcegar", name=ep_name)
+            if not pm.load_setuptools_entrypoints("voxcegar", name=ep_name):
+                import sys
+                print(f"voxcegar: warning: VOXCEGAR_PLUGINS names {ep_name!r}, but no installed package "
+                      f"has that entry point in the group voxcegar", file=sys.stderr)
 
 
 def _collect(hook: str) -> dict[str, Any]:

@@ -85,8 +85,6 @@ def render(report: dict[str, Any], console: Any) -> None:
                   f"{hit['resolution']}:{','.join(map(str, hit['index']))}" if hit else "",
                   str(len(it["refined"]) or ""))
     console.print(t)
-    for w in report["warnings"]:
-        console.print(f"[yellow]warning:[/] {escape(w)}")
     v = report["verdict"]
     if v == "safe":
         console.print(f"[bold green]SAFE[/] (proof: {report['proof']}) after {len(report['iterations'])} checks, "

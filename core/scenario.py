@@ -311,10 +311,13 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
         names.append(c.string(b["name"], f"{key}.name") if "name" in b else None)
         boxes.append((lo, hi))
         bhi = tuple(m + bsize for m in bmin)
-        if any(hi[a] < bmin[a] or lo[a] > bhi[a] for a in range(3)):
-            # Not an error: the box is simply clipped away, but it is probably a typo.
-            label = f" ({names[-1]!r})" if names[-1] is not None else ""
-            warnings.append(_one_line(f"{key}{label} lies entirely outside environment.bounds and has no effect"))
+        if any(lo[a] < bmin[a] or hi[a] > bhi[a] for a in range(3)):
+            # An error, not a clip: space outside the grid counts as free, so a declared obstacle
+            # reaching out of the bounds would silently lose the part outside.
+            raise c.fail(f"{key}.max" if any(hi[a] > bhi[a] for a in range(3)) else f"{key}.min",
+                         list(hi) if any(hi[a] > bhi[a] for a in range(3)) else list(lo),
+                         f"the box reaches outside environment.bounds {list(bmin)} .. {list(bhi)}; "
+                         f"enlarge the bounds (space outside the grid counts as free)")
     return Environment(kind="boxes", boxes=boxes, bounds_min=bmin, bounds_size=bsize,
                        resolution=resolution, box_names=names)
 

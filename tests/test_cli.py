@@ -76,6 +76,10 @@ def test_state_limit_is_unknown():
     (["verify", PP / "collision.toml", "-o", "bogus=1"], 4, "bogus"),
     (["verify", PP / "collision.toml", "--bogus-flag"], 3, "bogus-flag"),
     (["info", "missing.binvox"], 3, "missing.binvox"),
+    (["verify", PP / "collision.toml", "--json", "/nonexistent/dir/r.json"], 3, "--json"),
+    (["verify", PP / "collision.toml", "--figure", "/nonexistent/dir/f.png"], 3, "--figure"),
+    (["info", PP / "cell.binvox", "--json", "/nonexistent/dir/i.json"], 3, "--json"),
+    (["verify", PP / "collision.toml", "--solver", "z3"], 4, "no option 'solver'"),
 ])
 def test_bad_input_one_line_error_and_code(args, code, needle):
     p = cli(*args)
@@ -113,3 +117,37 @@ def test_plugins_lists_backends_with_availability():
     assert p.returncode == 0
     for name in ("explicit", "nusmv", "nuxmv", "bmc", "single", "boxes", "table", "flat"):
         assert name in p.stdout
+
+
+def test_far_too_many_poses_is_an_input_error(tmp_path):
+    f = tmp_path / "tiny_step.toml"
+    f.write_text((PP / "collision.toml").read_text().replace("step = 0.01", "step = 1e-9").replace(
+        'binvox = "cell.binvox"', f'binvox = "{PP / "cell.binvox"}"'))
+    p = cli("verify", f, "--max", 16)
+    assert p.returncode == 3 and "motion.step" in one_line_error(p) and "increase the step" in p.stderr
+
+
+def test_strict_turns_warnings_into_errors(tmp_path):
+    f = tmp_path / "outside.toml"
+    f.write_text((PP / "safe.toml").read_text().replace("[1.40, 0.60, 1.40], [1.20, 0.40, 1.40]",
+                                                        "[1.40, 0.60, 1.40], [1.20, 0.40, 1.59]").replace(
+        'binvox = "cell.binvox"', f'binvox = "{PP / "cell.binvox"}"'))
+    assert cli("verify", f, "--max", 16, "--quiet").returncode == 0
+    p = cli("verify", f, "--max", 16, "--quiet", "--strict")
+    assert p.returncode == 3 and "--strict" in p.stderr and "outside the grid" in p.stderr
+
+
+def test_unknown_backend_in_the_file_names_file_and_key(tmp_path):
+    f = tmp_path / "typo.toml"
+    f.write_text((PP / "collision.toml").read_text().replace('backend = "explicit"', 'backend = "nusvm"').replace(
+        'binvox = "cell.binvox"', f'binvox = "{PP / "cell.binvox"}"'))
+    p = cli("verify", f)
+    assert p.returncode == 4 and "typo.toml: verify.backend = 'nusvm'" in one_line_error(p)
+
+
+def test_warnings_are_printed_once(tmp_path):
+    f = tmp_path / "outside.toml"
+    f.write_text((PP / "safe.toml").read_text().replace("[1.20, 0.40, 1.40]]", "[1.20, 0.40, 1.59]]").replace(
+        'binvox = "cell.binvox"', f'binvox = "{PP / "cell.binvox"}"'))
+    p = cli("verify", f, "--max", 16)
+    assert (p.stdout + p.stderr).count("poses reach outside") == 1, (p.stdout, p.stderr)

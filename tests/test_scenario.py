@@ -154,10 +154,12 @@ def test_boxes_environment(tmp_path: Path) -> None:
     assert env.bounds_min == (0.0, 0.0, 0.0) and env.bounds_size == 2.0 and env.resolution == 64
 
 
-def test_box_outside_bounds_warns(tmp_path: Path) -> None:
+def test_box_outside_bounds_is_an_error(tmp_path: Path) -> None:
+    # space outside the grid counts as free: a declared obstacle must never be clipped away silently
     env = ENV_BOXES.replace("max = [0.6, 0.6, 0.6]", "max = [0.6, 0.6, 0.6]}, {min = [5, 5, 5], max = [6, 6, 6]")
-    sc = load_scenario(write(tmp_path, scenario(env=env)))
-    assert any("environment.boxes[2]" in w for w in sc.warnings)
+    raises(tmp_path, scenario(env=env), "environment.boxes[2].max", "[6.0, 6.0, 6.0]", match="outside")
+    env = ENV_BOXES.replace("max = [0.6, 0.6, 0.6]", "max = [0.6, 0.6, 2.5]")
+    raises(tmp_path, scenario(env=env), "environment.boxes[1].max", "[0.6, 0.6, 2.5]", match="enlarge the bounds")
 
 
 @pytest.mark.parametrize("hostile", [
