@@ -301,13 +301,8 @@ def _info(args: argparse.Namespace) -> int:
         raise GridError(f"{path}: no such file")
     if path.suffix.lower() == ".npy":
         import numpy as np
-        from .grid import next_pow2
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise GridError(f"{path}: cannot read as .npy: {exc}") from None
-        if arr.ndim != 3:
-            raise GridError(f"{path}: must be a 3-d array, got shape {arr.shape}")
+        from .grid import next_pow2, read_npy
+        arr = read_npy(str(path))
         side = next_pow2(max(arr.shape))
         facts = {"file": str(path), "format": "npy", "shape": list(arr.shape), "resolution": side,
                  "solid": int(np.count_nonzero(arr)), "translate": None, "scale": None, "voxel_size": None,

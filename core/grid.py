@@ -140,11 +140,8 @@ def rasterize_boxes(boxes: Sequence[tuple[Sequence[float], Sequence[float]]], tr
     return VoxelGrid(occ, t, float(scale))
 
 
-def load_npy(path: str, translate: Sequence[float], voxel_size: float) -> tuple[VoxelGrid, str]:
-    """A boolean .npy array [x, y, z] with a given frame (metres), padded to a 2^k cube.
-
-    Returns the grid and a note ("" or what padding was applied).
-    """
+def read_npy(path: str) -> np.ndarray:
+    """A .npy occupancy array: (nx, ny, nz) bool (integers: non-zero is SOLID), not yet padded."""
     try:
         arr = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as exc:
@@ -155,6 +152,15 @@ def load_npy(path: str, translate: Sequence[float], voxel_size: float) -> tuple[
         if not np.issubdtype(arr.dtype, np.integer):
             raise GridError(f"{path}: must be bool or integer occupancy, got {arr.dtype}")
         arr = arr != 0
+    return arr
+
+
+def load_npy(path: str, translate: Sequence[float], voxel_size: float) -> tuple[VoxelGrid, str]:
+    """A boolean .npy array [x, y, z] with a given frame (metres), padded to a 2^k cube.
+
+    Returns the grid and a note ("" or what padding was applied).
+    """
+    arr = read_npy(path)
     padded = pad_to_pow2(arr)
     note = "" if padded is arr else f"padded {arr.shape} to {padded.shape[0]}^3 with free voxels"
     return VoxelGrid(padded, np.asarray(translate, dtype=float), float(voxel_size) * padded.shape[0]), note
