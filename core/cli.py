@@ -131,7 +131,7 @@ def _console(quiet: bool) -> Any:
 
 def _verify(args: argparse.Namespace) -> int:
     from . import plugins
-    from .environment import load_grid, max_grid
+    from .environment import load_grid, max_grid, split_warnings
     from .loop import prepare, run
     from .motion import MotionError
     from .report import build_report, render, write_json
@@ -169,8 +169,9 @@ def _verify(args: argparse.Namespace) -> int:
         problem = prepare(scenario, grid)
     except MotionError as exc:
         raise _InputError(f"{args.scenario}: {exc}") from None
-    problem.warnings += [n.split("warning:", 1)[1].strip() for n in notes if n.startswith("warning:")]
-    problem.notes = [n for n in notes if not n.startswith("warning:")] + problem.notes
+    notes, grid_warnings = split_warnings(notes)
+    problem.warnings += grid_warnings
+    problem.notes = notes + problem.notes
     for w in problem.warnings:
         print(f"voxcegar: warning: {w}", file=sys.stderr)
     if args.strict and problem.warnings:
@@ -372,7 +373,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from . import plugins, sweep
-    from .environment import load_grid, max_grid
+    from .environment import load_grid, max_grid, split_warnings
     from .scenario import load_scenario, resolve_verify
 
     scenario = load_scenario(args.scenario)

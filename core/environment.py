@@ -30,6 +30,18 @@ def load_grid(env: Environment) -> tuple[VoxelGrid, list[str]]:
     return grid, notes
 
 
+def split_warnings(notes: list[str]) -> tuple[list[str], list[str]]:
+    """Separate notes that are warnings ("warning: ...", possibly after a "path: " prefix)."""
+    plain, warnings = [], []
+    for n in notes:
+        head, sep, rest = n.partition("warning: ")
+        if sep and (head == "" or head.endswith(": ")):
+            warnings.append(head + rest)
+        else:
+            plain.append(n)
+    return plain, warnings
+
+
 def max_grid(grid: VoxelGrid, max_res: int | None, source: str) -> tuple[VoxelGrid, list[str]]:
     """The Max grid: ``grid`` OR-pooled to ``max_res`` (None = the grid's own resolution)."""
     if max_res is None:

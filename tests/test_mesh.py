@@ -331,7 +331,7 @@ def test_load_grid_dispatches_to_the_mesh(tm, tmp_path, meshes):
     env = f'mesh = "{meshes / "featuretype.STL"}"\nunits = "cm"\nresolution = 16'
     grid, notes = load_grid(load_scenario(write_scenario(tmp_path, env)).environment)
     assert grid.resolution == 16 and grid.scale == pytest.approx(0.05 * 16 / 14)
-    assert all(n.startswith(str(meshes / "featuretype.STL") + ": ") for n in notes)
+    assert all(n.startswith(str((meshes / "featuretype.STL").resolve()) + ": ") for n in notes)
 
 
 # --- the command line ------------------------------------------------------------------------------
@@ -404,3 +404,12 @@ def test_overlapping_closed_bodies_fill_their_overlap(tmp_path):
     grid, _ = voxelize_mesh(f, "m", 32, bounds_min=(-0.5, -0.5, -0.5), bounds_size=1.2, fill=True)
     c = np.floor((np.array([0.15, 0.0, 0.0]) - grid.translate) / grid.voxel_size).astype(int)
     assert grid.occupancy[tuple(c)], "the centre of the overlap must be SOLID"
+
+
+def test_open_mesh_warning_reaches_the_user(tm, tmp_path, meshes):
+    """A mesh whose inside cannot be filled is a warning on stderr (and an error under --strict)."""
+    env = f'mesh = "{meshes / "teapot.stl"}"\nunits = "mm"\nresolution = 16'
+    f = write_scenario(tmp_path, env)
+    from voxcegar.core.environment import split_warnings
+    _, warnings = split_warnings(load_grid(load_scenario(f).environment)[1])
+    assert any("not watertight" in w and "teapot.stl" in w for w in warnings)

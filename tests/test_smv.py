@@ -337,7 +337,8 @@ def test_keep_files(nusmv):
         shutil.rmtree(d)
     res = nusmv().check(counter_unsafe())
     assert "files" not in res.stats
-    assert res.stats["model_bytes"] > 0 and res.stats["peak_memory_mb"] > 0 and res.stats["checker_seconds"] > 0
+    # the peak is sampled from /proc while the checker runs: a run this short may end before a sample
+    assert res.stats["model_bytes"] > 0 and res.stats["peak_memory_mb"] >= 0 and res.stats["checker_seconds"] > 0
 
 
 # ------------------------------------------------------------------ trace parser
