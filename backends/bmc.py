@@ -47,8 +47,8 @@ import numpy as np
 
 from voxcegar.core.backend import Backend
 from voxcegar.core.hookspecs import hookimpl
-from voxcegar.core.model import (And, Binary, BoolType, Case, Const, Expr, Ite, IntType,
-                                 Lookup, Model, Neg, Not, Or, Var, children, evaluate, free_names)
+from voxcegar.core.model import (And, Binary, Bounds, BoolType, Case, Const, Expr, Ite, IntType,
+                                 Lookup, Model, Neg, Not, Or, Var, evaluate, free_names)
 from voxcegar.core.result import (BackendError, CheckResult, ProgressFn, Proof, Trace, Verdict,
                                   replay)
 
@@ -105,73 +105,9 @@ def _type_range(t: Any) -> tuple[int, int]:
     return 0, t.size() - 1
 
 
-class _Bounds:
-    """Sound intervals for every node (memoised by identity; same rules as core bounds())."""
-
-    def __init__(self, model: Model) -> None:
-        self.model = model
-        self.memo: dict[int, tuple[int, int]] = {}
-        self.defs: dict[str, tuple[int, int]] = {}
-
-    def __call__(self, x: Expr) -> tuple[int, int]:
-        k = id(x)
-        r = self.memo.get(k)
-        if r is None:
-            r = self.memo[k] = self._b(x)
-        return r
-
-    def _b(self, x: Expr) -> tuple[int, int]:
-        if isinstance(x, Const):
-            v = int(x.value)
-            return v, v
-        if isinstance(x, Var):
-            if x.name in self.model.defines:
-                if x.name not in self.defs:
-                    self.defs[x.name] = self(self.model.defines[x.name])
-                return self.defs[x.name]
-            return _type_range(self.model.type_of(x.name))
-        if isinstance(x, Neg):
-            lo, hi = self(x.arg)
-            return -hi, -lo
-        if isinstance(x, Binary):
-            (a, c), (d, f) = self(x.left), self(x.right)
-            if x.op in ("+", "-", "*", "/", "mod"):
-                if x.op == "+":
-                    return a + d, c + f
-                if x.op == "-":
-                    return a - f, c - d
-                if x.op == "*":
-                    p = (a * d, a * f, c * d, c * f)
-                    return min(p), max(p)
-                k = abs(int(x.right.value))  # type: ignore[union-attr]
-                m = max(abs(a), abs(c)) // k if x.op == "/" else k - 1
-                return (-m if a < 0 else 0), (m if c > 0 else 0)
-            return 0, 1
-        if isinstance(x, (Not, And, Or)):
-            for ch in children(x):
-                self(ch)
-            return 0, 1
-        if isinstance(x, Ite):
-            self(x.cond)
-            (a, c), (d, f) = self(x.then), self(x.other)
-            return min(a, d), max(c, f)
-        if isinstance(x, Case):
-            parts = []
-            for cnd, v in x.branches:
-                self(cnd)
-                parts.append(self(v))
-            parts.append(self(x.default))
-            return min(p[0] for p in parts), max(p[1] for p in parts)
-        if isinstance(x, Lookup):
-            self(x.index)
-            vals = x.table + (x.default,)
-            return min(vals), max(vals)
-        raise TypeError(f"no bounds for {x!r}")
-
-
-def model_width(model: Model) -> tuple[int, _Bounds]:
+def model_width(model: Model) -> tuple[int, Bounds]:
     """The bit-vector width that holds every subexpression's interval, plus one bit of headroom."""
-    bd = _Bounds(model)
+    bd = Bounds(model)
     bits = 2
     for t in list(model.state.values()) + list(model.inputs.values()):
         lo, hi = _type_range(t)
@@ -189,7 +125,7 @@ def model_width(model: Model) -> tuple[int, _Bounds]:
 class Translator:
     """IR expressions -> pySMT terms over one frame of symbols (bool sort or signed BV of ``width``)."""
 
-    def __init__(self, model: Model, mgr: Any, width: int, bounds: _Bounds) -> None:
+    def __init__(self, model: Model, mgr: Any, width: int, bounds: Bounds) -> None:
         self.model = model
         self.mgr = mgr
         self.width = width
@@ -571,7 +507,7 @@ _PATH_LOCK = threading.Lock()
 class _Run:
     """One check: the two incremental solvers and their unrollings."""
 
-    def __init__(self, backend: BmcBackend, model: Model, path: _Path, width: int, bounds: _Bounds,
+    def __init__(self, backend: BmcBackend, model: Model, path: _Path, width: int, bounds: Bounds,
                  timeout: Optional[float], progress: Optional[ProgressFn]) -> None:
         self.b = backend
         self.model = model
@@ -749,7 +685,6 @@ class _Run:
         self.scoped.append(f)
 
     def _loop(self, diameter: Optional[int]) -> CheckResult:
-        m = self.mgr
         self.step = None
         self.us: list[dict[str, Any]] = []
         self.ui: list[dict[str, Any]] = []

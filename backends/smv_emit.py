@@ -40,8 +40,8 @@ import sys
 from dataclasses import dataclass, field
 from typing import Optional
 
-from voxcegar.core.model import (ARITH_OPS, COMPARE_OPS, And, Binary, BoolType, Case, Const, EnumType,
-                                 Expr, Ite, IntType, Lookup, Model, Neg, Not, Or, Var, bounds, evaluate)
+from voxcegar.core.model import (ARITH_OPS, And, Binary, BoolType, Case, Const, EnumType,
+                                 Expr, Ite, IntType, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate)
 
 #: most terms in one ``&``/``|`` group, branches in one ``case``, runs in one lookup node
 CHUNK = 64
@@ -78,7 +78,7 @@ class _Emitter:
         self.m = model
         self.helpers: list[tuple[str, str]] = []
         self.kinds: dict[str, str] = {}
-        self.bounds_memo: dict[str, tuple[int, int]] = {}
+        self.bounds_of = Bounds(model)
         self.memo: dict[int, tuple[Expr, str]] = {}  # id(expr) -> (expr kept alive, helper name)
 
     # ---------------------------------------------------------- naming
@@ -122,7 +122,7 @@ class _Emitter:
         raise TypeError(f"cannot emit {e!r}")
 
     def bounds(self, e: Expr) -> tuple[int, int]:
-        return bounds(e, self.m, self.bounds_memo)
+        return self.bounds_of(e)
 
     # ---------------------------------------------------------- expressions
 

@@ -373,7 +373,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from . import plugins, sweep
-    from .environment import load_grid, max_grid, split_warnings
+    from .environment import load_grid, max_grid
     from .scenario import load_scenario, resolve_verify
 
     scenario = load_scenario(args.scenario)

@@ -20,7 +20,7 @@ import numpy as np
 from .abstraction import Abstraction, Leaf
 from .geometry import Stencil
 from .hookspecs import hookimpl
-from .model import (FALSE, Binary, Case, Const, Expr, IntType, Lookup, Model, Not, Var, conj, disj)
+from .model import (FALSE, Case, Const, Expr, IntType, Lookup, Model, Not, Var, conj, disj)
 from .motion import PoseGraph
 
 VX, VY, VZ = Var("vx"), Var("vy"), Var("vz")

@@ -445,33 +445,45 @@ def evaluate(e: Expr, env: Mapping[str, Any], model: "Model | None" = None,
 # ---------------------------------------------------------------- interval bounds
 
 
-def bounds(e: Expr, model: Model, _memo: "dict[str, tuple[int, int]] | None" = None) -> tuple[int, int]:
-    """A sound integer interval [lo, hi] for ``e`` (booleans give [0, 1]).
+class Bounds:
+    """Sound integer intervals [lo, hi] of expressions (booleans give [0, 1]), memoised per node.
 
-    Backends use it to size bit-vectors and SMV ranges.
+    ``memo`` ends up holding the interval of every node visited, conditions included, which is
+    what a backend needs to size bit-vectors and SMV ranges.
     """
-    memo = {} if _memo is None else _memo
 
-    def b(x: Expr) -> tuple[int, int]:
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        self.memo: dict[int, tuple[int, int]] = {}   # by node identity (nodes are shared, not copied)
+        self.defs: dict[str, tuple[int, int]] = {}
+        self._alive: list[Expr] = []  # keeps memoised nodes alive, so an id is never reused for another
+
+    def __call__(self, x: Expr) -> tuple[int, int]:
+        r = self.memo.get(id(x))
+        if r is None:
+            r = self.memo[id(x)] = self._b(x)
+            self._alive.append(x)
+        return r
+
+    def _b(self, x: Expr) -> tuple[int, int]:
+        model = self.model
         if isinstance(x, Const):
             v = int(x.value)
             return v, v
         if isinstance(x, Var):
             if x.name in model.defines:
-                if x.name not in memo:
-                    memo[x.name] = b(model.defines[x.name])
-                return memo[x.name]
+                if x.name not in self.defs:
+                    self.defs[x.name] = self(model.defines[x.name])
+                return self.defs[x.name]
             t = model.type_of(x.name)
-            if isinstance(t, IntType):
-                return t.lo, t.hi
-            return 0, t.size() - 1
+            return (t.lo, t.hi) if isinstance(t, IntType) else (0, t.size() - 1)
         if isinstance(x, Neg):
-            lo, hi = b(x.arg)
+            lo, hi = self(x.arg)
             return -hi, -lo
         if isinstance(x, Binary):
+            (a, c), (d, f) = self(x.left), self(x.right)
             if x.op in COMPARE_OPS + BOOL_OPS:
                 return 0, 1
-            (a, c), (d, f) = b(x.left), b(x.right)
             if x.op == "+":
                 return a + d, c + f
             if x.op == "-":
@@ -483,22 +495,33 @@ def bounds(e: Expr, model: Model, _memo: "dict[str, tuple[int, int]] | None" = N
             if x.op == "/":  # truncating division is monotone in the dividend
                 q = (int(_truncdiv(a, k)), int(_truncdiv(c, k)))
                 return min(q), max(q)
-            m = abs(k) - 1
+            m = abs(k) - 1  # mod takes the dividend's sign
             return (-m if a < 0 else 0), (m if c > 0 else 0)
         if isinstance(x, (Not, And, Or)):
+            for ch in children(x):
+                self(ch)
             return 0, 1
         if isinstance(x, Ite):
-            (a, c), (d, f) = b(x.then), b(x.other)
+            self(x.cond)
+            (a, c), (d, f) = self(x.then), self(x.other)
             return min(a, d), max(c, f)
         if isinstance(x, Case):
-            parts = [b(v) for _, v in x.branches] + [b(x.default)]
+            parts = []
+            for cond, v in x.branches:
+                self(cond)
+                parts.append(self(v))
+            parts.append(self(x.default))
             return min(p[0] for p in parts), max(p[1] for p in parts)
         if isinstance(x, Lookup):
+            self(x.index)
             vals = x.table + (x.default,)
             return min(vals), max(vals)
         raise TypeError(f"no bounds for {x!r}")
 
-    return b(e)
+
+def bounds(e: Expr, model: Model) -> tuple[int, int]:
+    """A sound integer interval [lo, hi] for ``e`` (booleans give [0, 1])."""
+    return Bounds(model)(e)
 
 
 # ---------------------------------------------------------------- printing

@@ -8,7 +8,6 @@ run against hand-written fixtures through a fake ``nuXmv`` script.
 
 from __future__ import annotations
 
-import os
 import random
 import re
 import stat
