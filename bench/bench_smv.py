@@ -27,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+from _common import paper_series  # bench/ is on sys.path when run as a script
 from voxcegar.core import plugins
 from voxcegar.core.environment import load_grid, max_grid
 from voxcegar.core.loop import prepare, run
@@ -42,17 +43,7 @@ FIELDS = ["table", "scenario", "encoding", "base", "max", "verdict", "length", "
 
 def series(tables: list[str], quick: bool) -> list[tuple[str, str, list[tuple[int, int]]]]:
     """(table, scenario file, [(base, max), ...] in growing order)."""
-    out = []
-    top = 64 if quick else 128
-    if "I" in tables:
-        out.append(("I", "collision.toml", [(r, r) for r in (2, 4, 8, 16, 32, 64, 128) if r <= top]))
-    if "II" in tables:
-        out.append(("II", "collision.toml", [(b, top) for b in (2, 4, 8, 16, 32, 64) if b < top]))
-    for name, scen in (("near", "near_miss.toml"), ("safe", "safe.toml")):
-        if name in tables:
-            for mx in (64, 128) if not quick else (64,):
-                out.append((name, scen, [(b, mx) for b in (2, 4, 8, 16, 32, 64, 128) if b <= mx]))
-    return out
+    return paper_series(tables, quick, (("near", "near_miss.toml"), ("safe", "safe.toml")))
 
 
 def one(scen_path: Path, encoding: str, base: int, mx: int, timeout: float, memory_mb: int,

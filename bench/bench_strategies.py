@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from _common import table  # bench/ is on sys.path when run as a script
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 COLS = ["backend", "base", "max", "refine", "verdict", "length", "pose", "checks", "refinements",
@@ -42,13 +44,6 @@ def measure(problem, backend_name: str, refine: str, base: int, timeout: float, 
             "checks": len(out.iterations), "refinements": out.refinements,
             "check_s": round(sum(it.seconds for it in out.iterations), 2),
             "wall_s": round(time.perf_counter() - t0, 2), "reason": out.reason or ""}
-
-
-def table(rows: list[dict], title: str, cols: list[str]) -> str:
-    widths = [max(len(c), *(len(str(r.get(c, ""))) for r in rows)) for c in cols]
-    out = [title, " | ".join(c.ljust(w) for c, w in zip(cols, widths)), "-+-".join("-" * w for w in widths)]
-    out += [" | ".join(str(r.get(c, "")).ljust(w) for c, w in zip(cols, widths)) for r in rows]
-    return "\n".join(out)
 
 
 def main() -> None:

@@ -21,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _common import table  # bench/ is on sys.path when run as a script
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 
@@ -96,14 +98,6 @@ print(t_read, t_all, hwm() - r0)
     dense_mb = 512 ** 3 / 2 ** 20
     return {"read_s": round(t_read, 3), "read_and_pyramid_s": round(t_all, 3),
             "peak_above_imports_mb": round(peak, 1), "dense_mb": dense_mb, "ratio": round(peak / dense_mb, 2)}
-
-
-def table(rows: list[dict], title: str, cols: list[str]) -> str:
-    widths = [max(len(c), *(len(str(r.get(c, ""))) for r in rows)) for c in cols]
-    line = " | ".join(c.ljust(w) for c, w in zip(cols, widths))
-    out = [title, line, "-+-".join("-" * w for w in widths)]
-    out += [" | ".join(str(r.get(c, "")).ljust(w) for c, w in zip(cols, widths)) for r in rows]
-    return "\n".join(out)
 
 
 def main() -> None:
