@@ -75,9 +75,14 @@ def render(report: dict[str, Any], console: Any) -> None:
     from rich.table import Table
 
     t = Table(title=f"{escape(report['name'])}: {report['backend']}, base {report['base']}, max {report['max']}, "
-                    f"refine {report['refine']}, encoding {report['encoding']}", box=box.SIMPLE_HEAD)
-    for col in ("#", "leaves", "listed", "check s", "result", "length", "pose", "hit voxel res:index", "split"):
-        t.add_column(col, justify="left" if col in ("result", "hit voxel res:index") else "right", no_wrap=True)
+                    f"refine {report['refine']}, encoding {report['encoding']}", box=box.SIMPLE_HEAD,
+              pad_edge=False, collapse_padding=True)
+    for col in ("#", "leaves", "listed", "seconds", "result", "length", "pose", "hit res:index", "split"):
+        hit_col = col.startswith("hit")
+        # on a narrow terminal only the hit column folds; the numbers keep their full width
+        t.add_column(col, justify="left" if col == "result" or hit_col else "right", no_wrap=not hit_col,
+                     min_width=13 if hit_col else max(len(col), 6 if col == "result" else 1),
+                     overflow="fold" if hit_col else "ellipsis")
     for it in report["iterations"]:
         hit = it["hit"]
         t.add_row(str(it["index"]), str(it["leaves"]), str(it["leaves_in_model"]), f"{it['seconds']:.3f}",
