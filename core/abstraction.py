@@ -138,6 +138,10 @@ class Abstraction:
             res[up] = r
         return values, res
 
+    def snapshot(self) -> "Snapshot":
+        """The current partition, cheaply: a copy of the split bitmaps (about max_res^3 / 7 bytes)."""
+        return Snapshot(self, {r: m.copy() for r, m in self.refined.items()}, self.refinements)
+
     # ------------------------------------------------------------ refinement
 
     def children(self, leaf: Leaf) -> list[Leaf]:
@@ -159,3 +163,35 @@ class Abstraction:
         s = self.max_res // leaf.res
         i, j, k = (v * s for v in leaf.index)
         return bool(self.pyramid[self.max_res][i:i + s, j:j + s, k:k + s].all())
+
+
+class Snapshot:
+    """A past partition of an abstraction; its Max-res export is computed only when asked for.
+
+    Unpacks as ``(refinements, values, leaf_res)`` like the arrays of :meth:`Abstraction.export`.
+    """
+
+    def __init__(self, abstraction: Abstraction, refined: dict[int, np.ndarray], refinements: int) -> None:
+        self._a, self._refined, self.refinements = abstraction, refined, refinements
+        self._export: "tuple[np.ndarray, np.ndarray] | None" = None
+
+    def export(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._export is None:
+            self._export = self._compute()
+        return self._export
+
+    def _compute(self) -> tuple[np.ndarray, np.ndarray]:
+        view = object.__new__(Abstraction)
+        view.__dict__.update(self._a.__dict__)
+        view.refined, view.refinements = self._refined, self.refinements
+        return view.export()
+
+    def __iter__(self):
+        values, res = self.export()
+        return iter((self.refinements, values, res))
+
+    def __getitem__(self, i: int):
+        return tuple(self)[i]
+
+    def __len__(self) -> int:
+        return 3

@@ -13,7 +13,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from .abstraction import Abstraction
+from .abstraction import Abstraction, Snapshot
 from .analysis import Counterexample, analyse, nearest_voxel
 from .backend import Backend
 from .encode import EnvView, Encoding, build_model
@@ -90,7 +90,7 @@ class Outcome:
     refinements: int = 0
     seconds: float = 0.0
     abstraction: Optional[Abstraction] = None
-    snapshots: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
+    snapshots: list[Snapshot] = field(default_factory=list)  # unpack as (refinements, values, leaf_res)
 
 
 def _leaf_dict(abstraction: Abstraction, leaf) -> dict[str, Any]:
@@ -111,8 +111,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
 
     def snap() -> None:
         if snapshots:
-            v, r = a.export()
-            out.snapshots.append((a.refinements, v, r))
+            out.snapshots.append(a.snapshot())
 
     snap()
     while True:
