@@ -8,7 +8,8 @@ units with the box's half-side enlarged from 0.5 to 0.5 + 1e-6, which is far mor
 rounding of the test (~1e-12 voxel at 1024^3), so rounding can only add voxels, never drop one.
 SAT with a zero axis (degenerate triangles) never separates, so degenerate triangles are kept too.
 
-Interior (``fill``, watertight meshes only): a voxel whose centre is inside is SOLID too. Found by ray
+Interior (``fill``, closed meshes only: watertight, or a union of closed bodies, every directed edge
+matched by its reverse): a voxel whose centre is inside is SOLID too. Found by ray
 parity along +z from each voxel column's centre. The xy point-in-triangle test runs in exact int64
 arithmetic on vertices snapped to a 1/Q-voxel lattice, with a symbolic perturbation of the column
 point (x + e, y + e^2) that decides the ties (a ray through an edge or a vertex is counted exactly
@@ -38,6 +39,23 @@ UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "inch": 0.0254}
 _EPS = 1e-6  # voxel units added to the box's half-side in the SAT test: inclusive slack
 _CHUNK = 1 << 18  # (triangle, voxel) pairs per vectorised batch (~20 MB of temporaries per array set)
 _MAX_Q = 1 << 20  # finest snapping lattice for the fill, per voxel
+
+
+def _balanced(faces: np.ndarray) -> bool:
+    """Every directed edge a->b is matched by as many b->a: a closed, consistently oriented surface.
+
+    True for a union of closed bodies that touch along edges (which is not "watertight" for
+    trimesh, since such an edge has four faces); their inside is well defined by the winding rule.
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    a = f.reshape(-1)
+    b = f[:, [1, 2, 0]].reshape(-1)
+    v = int(f.max()) + 1
+    keys, counts = np.unique(a * v + b, return_counts=True)
+    rev = (keys % v) * v + keys // v
+    pos = np.searchsorted(keys, rev)
+    pos = np.minimum(pos, len(keys) - 1)
+    return bool(np.all((keys[pos] == rev) & (counts[pos] == counts)))
 
 
 def _load(path: str):
@@ -245,7 +263,7 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
     if fill:
         solid = trimesh.Trimesh(vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3),
                                 process=True)  # merged vertices, for the edge topology only
-        if not solid.is_watertight:
+        if not (solid.is_watertight or _balanced(solid.faces)):
             notes.append("warning: the mesh is not watertight, so its interior is not filled (surface voxels only): "
                          "a motion entirely inside it would not collide")
         else:

@@ -4,7 +4,9 @@ Box primitives (metres, z up) in a 1.6 m cube, rasterised conservatively at 256^
 a table, the robot's mounting plate, a red tray in the middle and one on the right,
 a raised tray on a pedestal, and a blue open-top box with thin walls.
 `cell.binvox` is the nominal cell; `cell_near_miss.binvox` has the mounting plate
-raised (the paper's near-miss scenario). Run: python make_cell.py
+raised (the paper's near-miss scenario). With trimesh installed it also writes the
+nominal cell as a mesh, `cell.stl` (one closed box per primitive), for the mesh
+environment. Run: python make_cell.py
 """
 
 from __future__ import annotations
@@ -45,12 +47,29 @@ def cell(plate_top: float) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
     return boxes
 
 
+def write_stl(boxes: list, path: Path) -> None:
+    """The boxes as one binary STL of closed, outward-facing boxes (they may overlap)."""
+    import trimesh
+    parts = []
+    for lo, hi in boxes:
+        lo, hi = [float(v) for v in lo], [float(v) for v in hi]
+        b = trimesh.creation.box(extents=[h - l for l, h in zip(lo, hi)])
+        b.apply_translation([(l + h) / 2 for l, h in zip(lo, hi)])
+        parts.append(b)
+    trimesh.util.concatenate(parts).export(path)
+
+
 def main() -> None:
     here = Path(__file__).resolve().parent
     for name, plate_top in (("cell.binvox", 0.790), ("cell_near_miss.binvox", 0.8265)):
         grid = rasterize_boxes(cell(plate_top), ORIGIN, SIDE, RES)
         write_binvox(grid, here / name)
         print(f"{name}: {RES}^3, {grid.solid} solid voxels")
+    try:
+        write_stl(cell(0.790), here / "cell.stl")
+        print(f"cell.stl: {len(cell(0.790))} boxes")
+    except ImportError:
+        print("cell.stl: skipped (pip install trimesh)")
 
 
 if __name__ == "__main__":
