@@ -72,7 +72,8 @@ def test_safe_is_safe_even_at_2(max_res):
 
 @pytest.mark.parametrize("backend", [b for b in backend_names() if b != "explicit"])
 @pytest.mark.parametrize("scenario,base,max_res", [(COLLISION, 8, 8), (COLLISION, 2, 16), (SAFE, 2, 16),
-                                                   (NEAR, 4, 16)])
+                                                   (NEAR, 4, 16), (COLLISION, 128, 128), (COLLISION, 4, 128),
+                                                   (NEAR, 64, 64), (SAFE, 2, 128)])
 def test_every_backend_agrees_with_explicit(backend, scenario, base, max_res):
     cls = require_backend(backend)
     ref = verify(scenario, base=base, max_res=max_res)
@@ -80,6 +81,7 @@ def test_every_backend_agrees_with_explicit(backend, scenario, base, max_res):
     assert o.verdict is ref.verdict, o.reason
     if ref.verdict is Verdict.UNSAFE and "shortest" in cls.capabilities:
         assert o.counterexample.length == ref.counterexample.length
+        assert o.counterexample.pose == ref.counterexample.pose
         assert o.counterexample.real
 
 
