@@ -194,6 +194,10 @@ def _verify(args: argparse.Namespace) -> int:
     report["seconds_total"] = round(time.perf_counter() - t0, 4)
     if args.json:
         write_json(report, args.json)
+    kept = [it.stats["files"] for it in outcome.iterations if "files" in it.stats]
+    if kept:
+        print(f"voxcegar: kept the checker's files of {len(kept)} check(s): {kept[0]}"
+              + (f" .. {kept[-1]}" if len(kept) > 1 else ""), file=sys.stderr)
     if args.figure:
         from .figure import draw_evolution
         draw_evolution(problem, outcome, args.figure)
