@@ -156,6 +156,9 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         say("counterexample", {"iteration": it.index, "length": cex.length, "pose": cex.pose})
         if not a.value(cex.leaf):  # the model said SOLID: encoding and abstraction disagree
             return _finish(out, t0, reason=f"internal error: hit leaf {cex.leaf} is FREE in the abstraction")
+        if cex.leaf.res == a.max_res and not cex.real:  # impossible unless model and geometry disagree
+            return _finish(out, t0, reason=f"internal error: the hit Max-res voxel {cex.probe_voxel} is not a "
+                                           f"collision of pose {cex.pose} in the Max grid")
         if cex.leaf.res == a.max_res or (cex.real and not paper_mode):
             out.verdict = Verdict.UNSAFE
             out.real_voxel = nearest_voxel(cex, problem.graph, a)
