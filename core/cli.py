@@ -298,6 +298,7 @@ def _progress(tty: bool, console: Any) -> tuple[Any, Any]:
 
 def _info(args: argparse.Namespace) -> int:
     from .binvox import read_binvox
+    from .environment import grid_memory_limit
     from .grid import GridError
 
     path = Path(args.grid)
@@ -314,7 +315,7 @@ def _info(args: argparse.Namespace) -> int:
                  "note": "a .npy file carries no frame: the scenario gives translate and voxel_size"
                          + ("" if list(arr.shape) == [side] * 3 else f"; padded to {side}^3 when used")}
     else:
-        grid, note = read_binvox(path)
+        grid, note = read_binvox(path, memory_limit=grid_memory_limit())
         facts = {"file": str(path), "format": "binvox", "resolution": grid.resolution, "solid": grid.solid,
                  "translate": grid.translate.tolist(), "scale": grid.scale, "voxel_size": grid.voxel_size,
                  "fill": round(grid.solid / grid.resolution ** 3, 6)}

@@ -2,16 +2,30 @@
 
 from __future__ import annotations
 
+import os
+
 from .binvox import read_binvox
 from .grid import GridError, VoxelGrid, is_pow2, load_npy, rasterize_boxes, reduce_to
 from .scenario import Environment
+
+
+def grid_memory_limit() -> int:
+    """Bytes a dense grid may take: $VOXCEGAR_GRID_MEMORY_GB (default 4), refused before allocating."""
+    raw = os.environ.get("VOXCEGAR_GRID_MEMORY_GB", "4")
+    try:
+        gb = float(raw)
+        if not gb > 0:
+            raise ValueError
+    except ValueError:
+        raise GridError(f"environment variable VOXCEGAR_GRID_MEMORY_GB = {raw!r}: must be a positive number") from None
+    return int(gb * 2**30)
 
 
 def load_grid(env: Environment) -> tuple[VoxelGrid, list[str]]:
     """The grid as given (binvox, npy, rasterised boxes or a voxelised mesh) and notes on what was done to it."""
     notes: list[str] = []
     if env.kind == "binvox":
-        grid, note = read_binvox(env.path)
+        grid, note = read_binvox(env.path, memory_limit=grid_memory_limit())
     elif env.kind == "npy":
         grid, note = load_npy(str(env.path), env.translate, env.voxel_size)
     elif env.kind == "boxes":

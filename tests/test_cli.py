@@ -151,3 +151,16 @@ def test_warnings_are_printed_once(tmp_path):
         'binvox = "cell.binvox"', f'binvox = "{PP / "cell.binvox"}"'))
     p = cli("verify", f, "--max", 16)
     assert (p.stdout + p.stderr).count("poses reach outside") == 1, (p.stdout, p.stderr)
+
+
+def test_grid_memory_limit_is_configurable():
+    import os
+    env = dict(os.environ, VOXCEGAR_GRID_MEMORY_GB="0.001")  # 1 MiB < 256^3 bytes
+    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
+    p = subprocess.run(cmd + ["info", str(PP / "cell.binvox")], capture_output=True, text=True, env=env,
+                       timeout=120, stdin=subprocess.DEVNULL)
+    assert p.returncode == 3 and "memory limit" in p.stderr
+    env["VOXCEGAR_GRID_MEMORY_GB"] = "lots"
+    p = subprocess.run(cmd + ["info", str(PP / "cell.binvox")], capture_output=True, text=True, env=env,
+                       timeout=120, stdin=subprocess.DEVNULL)
+    assert p.returncode == 3 and "VOXCEGAR_GRID_MEMORY_GB" in p.stderr
