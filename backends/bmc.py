@@ -47,7 +47,7 @@ import numpy as np
 
 from voxcegar.core.backend import Backend
 from voxcegar.core.hookspecs import hookimpl
-from voxcegar.core.model import (And, Binary, Bounds, BoolType, Case, Const, Expr, Ite, IntType,
+from voxcegar.core.model import (And, Binary, Bounds, BoolType, Case, Const, Expr, Ite,
                                  Lookup, Model, Neg, Not, Or, Var, evaluate, free_names)
 from voxcegar.core.result import (BackendError, CheckResult, ProgressFn, Proof, Trace, Verdict,
                                   replay)
@@ -99,18 +99,12 @@ def _all_exprs(model: Model) -> list[Expr]:
     return out
 
 
-def _type_range(t: Any) -> tuple[int, int]:
-    if isinstance(t, IntType):
-        return t.lo, t.hi
-    return 0, t.size() - 1
-
-
 def model_width(model: Model) -> tuple[int, Bounds]:
     """The bit-vector width that holds every subexpression's interval, plus one bit of headroom."""
     bd = Bounds(model)
     bits = 2
     for t in list(model.state.values()) + list(model.inputs.values()):
-        lo, hi = _type_range(t)
+        lo, hi = t.span()
         bits = max(bits, _signed_bits(lo), _signed_bits(hi))
     for e in _all_exprs(model):
         bd(e)
@@ -152,7 +146,7 @@ class Translator:
         for n, sym in frame.items():
             if n in self.bool_vars:
                 continue
-            lo, hi = _type_range(self.model.type_of(n))
+            lo, hi = self.model.type_of(n).span()
             out.append(m.BVSLE(self.c(lo), sym))
             out.append(m.BVSLE(sym, self.c(hi)))
         return out
@@ -289,7 +283,7 @@ class Translator:
 
 
 def _domain_values(t: Any) -> np.ndarray:
-    lo, hi = _type_range(t)
+    lo, hi = t.span()
     return np.arange(lo, hi + 1, dtype=np.int64)
 
 
@@ -365,8 +359,8 @@ def reachability_diameter(model: Model, state_limit: int, input_limit: int = 409
         n_in *= model.inputs[n].size()
     if n_in > input_limit:
         return None
-    los = np.array([_type_range(model.state[v])[0] for v in svars], dtype=np.int64)
-    his = np.array([_type_range(model.state[v])[1] for v in svars], dtype=np.int64)
+    los = np.array([model.state[v].span()[0] for v in svars], dtype=np.int64)
+    his = np.array([model.state[v].span()[1] for v in svars], dtype=np.int64)
     stride = np.ones(len(svars), dtype=np.int64)
     for i in range(len(svars) - 2, -1, -1):
         stride[i] = stride[i + 1] * radix[i + 1]
@@ -577,7 +571,7 @@ class _Run:
             t = self.model.state[v]
             if isinstance(t, BoolType):
                 continue
-            lo, hi = _type_range(t)
+            lo, hi = t.span()
             for o in self.model.next[v]:
                 blo, bhi = self.bounds(o)
                 if lo <= blo and bhi <= hi:
@@ -603,7 +597,7 @@ class _Run:
                 x = self.tr.as_bool(x) if bool_var else self.tr.as_int(x)
                 eqs.append(self._eq(target, x))
                 if not bool_var:
-                    lo, hi = _type_range(t)
+                    lo, hi = t.span()
                     blo, bhi = self.bounds(o)
                     if blo < lo or bhi > hi:
                         escapes.append(m.Or(m.BVSLT(x, self.tr.c(lo)), m.BVSLT(self.tr.c(hi), x)))
@@ -639,7 +633,7 @@ class _Run:
         self.stats["width"] = width
         self.tr = Translator(model, m, width, self.bounds)
         for v in self.svars:
-            lo, hi = _type_range(model.state[v])
+            lo, hi = model.state[v].span()
             for o in model.init[v]:
                 if not lo <= int(evaluate(o, {}, model)) <= hi:
                     raise ValueError(f"model {model.name}: initial value of {v} is outside {lo}..{hi}")

@@ -17,7 +17,7 @@ import numpy as np
 
 from voxcegar.core.backend import Backend
 from voxcegar.core.hookspecs import hookimpl
-from voxcegar.core.model import BoolType, EnumType, IntType, Model, evaluate, reads
+from voxcegar.core.model import Model, evaluate, reads
 from voxcegar.core.result import CheckResult, ProgressFn, Proof, Trace, Verdict
 
 # elements evaluated at once: bounds memory of the broadcast (states x inputs) arrays
@@ -25,12 +25,8 @@ _CHUNK = 1 << 20
 
 
 def _domain(t: Any) -> np.ndarray:
-    if isinstance(t, IntType):
-        return np.arange(t.lo, t.hi + 1, dtype=np.int64)
-    if isinstance(t, BoolType):
-        return np.array([0, 1], dtype=np.int64)
-    assert isinstance(t, EnumType)
-    return np.arange(len(t.values), dtype=np.int64)
+    lo, hi = t.span()
+    return np.arange(lo, hi + 1, dtype=np.int64)
 
 
 class _InputGrid:
@@ -233,15 +229,10 @@ class ExplicitBackend(Backend):
         ik = np.broadcast_to(np.arange(grid.size)[None, :], shape).ravel()
         for combo in itertools.product(*per_var):
             cols = {v: c.ravel() for v, c in zip(model.state, combo)}
-            ok = np.ones(pk.size, dtype=bool)
             for v, c in cols.items():
-                t = model.state[v]
-                lo, hi = (t.lo, t.hi) if isinstance(t, IntType) else (0, t.size() - 1)
-                ok &= (c >= lo) & (c <= hi)
-            if not ok.all():
-                bad = [v for v, c in cols.items() if not ((c >= _domain(model.state[v])[0]) &
-                                                         (c <= _domain(model.state[v])[-1])).all()]
-                raise ValueError(f"model {model.name}: next value of {bad[0]} leaves its range")
+                lo, hi = model.state[v].span()
+                if not ((c >= lo) & (c <= hi)).all():
+                    raise ValueError(f"model {model.name}: next value of {v} leaves its range")
             succ.append(encode(cols))
             par.append(pk)
             inp.append(ik)

@@ -199,8 +199,7 @@ class _SmvBackend(Backend):
         env = {k: np.int64(v) for k, v in step.items()}
         for _, (v, k) in em.range_checks.items():
             val = int(evaluate(model.next[v][k], env, model))
-            t = model.state[v]
-            lo, hi = (t.lo, t.hi) if hasattr(t, "lo") else (0, t.size() - 1)
+            lo, hi = model.state[v].span()
             if not lo <= val <= hi:
                 return f"next value of {v} (option {k}) is {val}, outside {lo}..{hi}, in a reachable state"
         return None

@@ -39,6 +39,10 @@ class BoolType:
     def size(self) -> int:
         return 2
 
+    def span(self) -> tuple[int, int]:
+        """Smallest and largest value as evaluated (booleans 0/1, enums their positions)."""
+        return 0, 1
+
 
 @dataclass(frozen=True)
 class IntType:
@@ -53,6 +57,9 @@ class IntType:
 
     def size(self) -> int:
         return self.hi - self.lo + 1
+
+    def span(self) -> tuple[int, int]:
+        return self.lo, self.hi
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,9 @@ class EnumType:
 
     def size(self) -> int:
         return len(self.values)
+
+    def span(self) -> tuple[int, int]:
+        return 0, len(self.values) - 1
 
 
 Type = Union[BoolType, IntType, EnumType]
@@ -475,8 +485,7 @@ class Bounds:
                 if x.name not in self.defs:
                     self.defs[x.name] = self(model.defines[x.name])
                 return self.defs[x.name]
-            t = model.type_of(x.name)
-            return (t.lo, t.hi) if isinstance(t, IntType) else (0, t.size() - 1)
+            return model.type_of(x.name).span()
         if isinstance(x, Neg):
             lo, hi = self(x.arg)
             return -hi, -lo

@@ -15,7 +15,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from .model import BoolType, EnumType, IntType, Model, evaluate
+from .model import Model, evaluate
 
 
 class Verdict(str, enum.Enum):
@@ -77,13 +77,8 @@ class TraceError(BackendError):
 
 
 def _in_domain(model: Model, name: str, value: int) -> bool:
-    t = model.type_of(name)
-    if isinstance(t, BoolType):
-        return value in (0, 1)
-    if isinstance(t, IntType):
-        return t.lo <= value <= t.hi
-    assert isinstance(t, EnumType)
-    return 0 <= value < len(t.values)
+    lo, hi = model.type_of(name).span()
+    return lo <= value <= hi
 
 
 def replay(model: Model, trace: Trace) -> Trace:
