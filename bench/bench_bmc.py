@@ -25,9 +25,7 @@ import time
 from pathlib import Path
 
 from voxcegar.core import plugins
-from voxcegar.core.environment import load_grid, max_grid
-from voxcegar.core.loop import prepare, run
-from voxcegar.core.scenario import load_scenario
+from voxcegar.core.loop import run, load_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples" / "pick_and_place"
@@ -54,10 +52,7 @@ def series(tables: list[str], quick: bool) -> list[tuple[str, str, list[tuple[in
 def _problem(scen_path: Path, mx: int, cache: dict):
     key = (scen_path, mx)
     if key not in cache:
-        scenario = load_scenario(scen_path)
-        grid, _ = load_grid(scenario.environment)
-        grid, _ = max_grid(grid, mx, "bench")
-        cache[key] = prepare(scenario, grid)
+        cache[key] = load_problem(scen_path, mx)
     return cache[key]
 
 

@@ -29,9 +29,7 @@ from pathlib import Path
 
 from _common import paper_series  # bench/ is on sys.path when run as a script
 from voxcegar.core import plugins
-from voxcegar.core.environment import load_grid, max_grid
-from voxcegar.core.loop import prepare, run
-from voxcegar.core.scenario import load_scenario
+from voxcegar.core.loop import run, load_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples" / "pick_and_place"
@@ -50,10 +48,7 @@ def one(scen_path: Path, encoding: str, base: int, mx: int, timeout: float, memo
         cache: dict) -> dict:
     key = (scen_path, mx)
     if key not in cache:
-        scenario = load_scenario(scen_path)
-        grid, _ = load_grid(scenario.environment)
-        grid, _ = max_grid(grid, mx, "bench")
-        cache[key] = prepare(scenario, grid)
+        cache[key] = load_problem(scen_path, mx)
     problem = cache[key]
     backend = plugins.get_backend("nusmv")(memory_mb=memory_mb)
     refiner = plugins.get_refiner("single")()

@@ -48,9 +48,7 @@ def measure(problem, backend_name: str, refine: str, base: int, timeout: float, 
 
 def main() -> None:
     from voxcegar.core import plugins
-    from voxcegar.core.environment import load_grid, max_grid
-    from voxcegar.core.loop import prepare
-    from voxcegar.core.scenario import load_scenario
+    from voxcegar.core.loop import load_problem
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenario", default=str(ROOT / "examples" / "pick_and_place" / "collision.toml"))
@@ -62,10 +60,7 @@ def main() -> None:
     ap.add_argument("--paper-mode", action="store_true")
     args = ap.parse_args()
 
-    sc = load_scenario(args.scenario)
-    grid, _ = load_grid(sc.environment)
-    grid, _ = max_grid(grid, args.max, args.scenario)
-    problem = prepare(sc, grid)
+    problem = load_problem(args.scenario, args.max)
     strategies = [s.strip() for s in args.strategies.split(",")]
     if strategies[0] != "single":
         strategies = ["single"] + [s for s in strategies if s != "single"]

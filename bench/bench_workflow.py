@@ -36,15 +36,10 @@ def _hwm_mb() -> float:
 def row(args: argparse.Namespace) -> dict:
     """One configuration, in this process."""
     from voxcegar.core import plugins
-    from voxcegar.core.environment import load_grid, max_grid
-    from voxcegar.core.loop import prepare, run
-    from voxcegar.core.scenario import load_scenario
+    from voxcegar.core.loop import run, load_problem
 
     t0 = time.perf_counter()
-    sc = load_scenario(args.scenario)
-    grid, _ = load_grid(sc.environment)
-    grid, _ = max_grid(grid, args.max, args.scenario)
-    problem = prepare(sc, grid)
+    problem = load_problem(args.scenario, args.max)
     cls = plugins.get_backend(args.backend)
     backend = cls()
     enc = plugins.get_encoding(args.encoding or cls.preferred_encoding)()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Optional
 
 import numpy as np
@@ -62,6 +63,24 @@ def prepare(scenario: Scenario, grid: VoxelGrid) -> Problem:
     notes = [f"{graph.n_poses} poses, largest spacing {spacing:.4f} m; {len(spheres)} sphere(s) of radius {radii} m, "
              f"each inflated by {spacing / 2:.4f} m for the motion between poses"]
     return Problem(scenario.name, grid, graph, stencil, stencil.envelope(), notes, warnings)
+
+
+def load_problem(path: "str | Path", max_res: Optional[int]) -> Problem:
+    """Scenario file -> its Max grid (``max_res``; None = the grid's own) -> the prepared problem.
+
+    Grid notes and warnings are kept in the problem (the CLI does the same with more care for naming).
+    """
+    from .environment import load_grid, max_grid, split_warnings
+    from .scenario import load_scenario
+
+    scenario = load_scenario(path)
+    grid, notes = load_grid(scenario.environment)
+    grid, more = max_grid(grid, max_res, str(path))
+    problem = prepare(scenario, grid)
+    notes, warnings = split_warnings(notes + more)
+    problem.notes = notes + problem.notes
+    problem.warnings += warnings
+    return problem
 
 
 @dataclass

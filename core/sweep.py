@@ -73,16 +73,11 @@ def cells_for(scenario: str | Path, bases: Iterable[int], maxes: Iterable[int], 
 def run_cell(cell: Cell | dict) -> dict[str, Any]:
     """Run one cell in this process and return its row (see :data:`COLUMNS`)."""
     from . import plugins
-    from .environment import load_grid, max_grid
-    from .loop import prepare, run
-    from .scenario import load_scenario
+    from .loop import load_problem, run
 
     c = cell if isinstance(cell, Cell) else Cell(**cell)
     t0 = time.perf_counter()
-    sc = load_scenario(c.scenario)
-    grid, _ = load_grid(sc.environment)
-    grid, _ = max_grid(grid, c.max, c.scenario)
-    problem = prepare(sc, grid)
+    problem = load_problem(c.scenario, c.max)
     cls = plugins.get_backend(c.backend)
     enc = plugins.get_encoding(c.encoding or cls.preferred_encoding)()
     out = run(problem, cls(), plugins.get_refiner(c.refine)(), enc, c.base, paper_mode=c.paper_mode,

@@ -243,16 +243,11 @@ def test_encoder_model_agrees(nusmv):
     from voxcegar.core import plugins
     from voxcegar.core.abstraction import Abstraction
     from voxcegar.core.encode import EnvView, build_model
-    from voxcegar.core.environment import load_grid, max_grid
-    from voxcegar.core.loop import prepare
-    from voxcegar.core.scenario import load_scenario
+    from voxcegar.core.loop import load_problem
     scen = Path(__file__).resolve().parents[1] / "examples" / "pick_and_place" / "collision.toml"
     if not scen.exists():
         pytest.skip("examples/pick_and_place/collision.toml is absent")
-    scenario = load_scenario(scen)
-    grid, _ = load_grid(scenario.environment)
-    grid, _ = max_grid(grid, 16, "test")
-    problem = prepare(scenario, grid)
+    problem = load_problem(scen, 16)
     for enc in ("boxes", "flat"):
         view = EnvView(Abstraction(problem.grid, 4), problem.envelope)
         model = build_model(problem.graph, problem.stencil, view, plugins.get_encoding(enc)())

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 from voxcegar.core import plugins
-from voxcegar.core.environment import load_grid, max_grid
-from voxcegar.core.loop import Outcome, prepare, run
-from voxcegar.core.scenario import load_scenario
+from voxcegar.core.loop import Outcome, run, load_problem
 
 _grids: dict = {}
 
@@ -13,10 +11,7 @@ _grids: dict = {}
 def problem_for(path, max_res):
     key = (str(path), max_res)
     if key not in _grids:
-        sc = load_scenario(path)
-        grid, _ = load_grid(sc.environment)
-        grid, _ = max_grid(grid, max_res, str(path))
-        _grids[key] = prepare(sc, grid)
+        _grids[key] = load_problem(path, max_res)
     return _grids[key]
 
 
