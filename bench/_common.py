@@ -11,9 +11,11 @@ def table(rows: list[dict], title: str, cols: list[str]) -> str:
     return "\n".join(out)
 
 
-def paper_series(tables: list[str], quick: bool, extra: tuple[tuple[str, str], ...]) -> list[tuple[str, str, list]]:
+def paper_series(tables: list[str], quick: bool, extra: tuple[tuple[str, str], ...],
+                 extra_bases: "tuple[int, ...] | None" = None) -> list[tuple[str, str, list]]:
     """(table, scenario file, [(base, max), ...] in growing order) for the paper's tables I and II,
-    plus rows at Max 64 and 128 for each (name, scenario) in ``extra`` that ``tables`` names."""
+    plus rows at Max 64 and 128 for each (name, scenario) in ``extra`` that ``tables`` names: every
+    Base up to Max, or only ``extra_bases`` (0 standing for Max itself, a direct run)."""
     top = 64 if quick else 128
     out = []
     if "I" in tables:
@@ -23,5 +25,7 @@ def paper_series(tables: list[str], quick: bool, extra: tuple[tuple[str, str], .
     for name, scen in extra:
         if name in tables:
             for mx in (64, 128) if not quick else (64,):
-                out.append((name, scen, [(b, mx) for b in (2, 4, 8, 16, 32, 64, 128) if b <= mx]))
+                bases = [b or mx for b in extra_bases] if extra_bases else [b for b in (2, 4, 8, 16, 32, 64, 128)
+                                                                              if b <= mx]
+                out.append((name, scen, [(b, mx) for b in bases]))
     return out

@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from _common import paper_series  # bench/ is on sys.path when run as a script
 from voxcegar.core import plugins
 from voxcegar.core.loop import run, load_problem
 
@@ -36,17 +37,8 @@ FIELDS = ["table", "scenario", "solver", "base", "max", "verdict", "proof", "k",
 
 
 def series(tables: list[str], quick: bool) -> list[tuple[str, str, list[tuple[int, int]]]]:
-    """(table, scenario file, [(base, max), ...] in growing order)."""
-    top = 64 if quick else 128
-    out = []
-    if "I" in tables:
-        out.append(("I", "collision.toml", [(r, r) for r in (2, 4, 8, 16, 32, 64, 128) if r <= top]))
-    if "II" in tables:
-        out.append(("II", "collision.toml", [(b, top) for b in (2, 4, 8, 16, 32, 64) if b < top]))
-    if "safe" in tables:
-        for mx in (64, 128) if not quick else (64,):
-            out.append(("safe", "safe.toml", [(2, mx), (mx, mx)]))
-    return out
+    """(table, scenario file, [(base, max), ...] in growing order); safe: from Base 2 and direct."""
+    return paper_series(tables, quick, (("safe", "safe.toml"),), extra_bases=(2, 0))
 
 
 def _problem(scen_path: Path, mx: int, cache: dict):
