@@ -381,6 +381,11 @@ def _sweep(args: argparse.Namespace) -> int:
     from .environment import load_grid, max_grid
     from .scenario import load_scenario, resolve_verify
 
+    stem = f"sweep_{Path(args.scenario).stem}"
+    try:  # output folder first, before any work (as verify does with --json / --figure)
+        out = sweep.check_output(args.output, [f"{stem}.csv", f"{stem}.png"])
+    except sweep.SweepError as exc:
+        raise _InputError(str(exc)) from None
     scenario = load_scenario(args.scenario)
     cfg = resolve_verify(scenario, {})
     if not args.timeout_per_run > 0 or args.timeout_per_run != args.timeout_per_run:
@@ -390,7 +395,9 @@ def _sweep(args: argparse.Namespace) -> int:
     grid, _ = load_grid(scenario.environment)
     res = cfg["max"] or grid.resolution  # default top: the scenario's verify.max, else the grid's resolution
     maxes = _int_list(args.max, "--max") if args.max else [1 << i for i in range(1, res.bit_length()) if 1 << i <= res]
-    bases = _int_list(args.base, "--base") if args.base else [b for b in maxes if b < max(maxes)] or maxes[:1]
+    # default bases: every power of two from 2 up to the largest Max (only pairs with base <= max run)
+    bases = _int_list(args.base, "--base") if args.base else [1 << i for i in range(1, max(maxes).bit_length())]
+    bases = bases or [1]  # --max 1
     for m in maxes:
         max_grid(grid, m, "command line")  # GridError (exit 3) for a Max above the grid's resolution
     backends = _name_list(args.backend, "--backend") if args.backend else [cfg["backend"]]
@@ -407,10 +414,10 @@ def _sweep(args: argparse.Namespace) -> int:
                             args.paper_mode)
     if not cells:
         raise _InputError(f"command line: --base {args.base} --max {args.max}: no pair with base <= max")
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise _InputError(f"command line: --output {out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _InputError(f"command line: --output {args.output}: cannot create the folder: {exc}") from None
 
     def progress(done: int, total: int, row: dict) -> None:
         if not args.quiet:
@@ -423,13 +430,14 @@ def _sweep(args: argparse.Namespace) -> int:
         if exc.kind == "plugin":
             raise plugins.PluginError(str(exc)) from None
         raise _InputError(str(exc)) from None
-    console = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
+    csv_path = sweep.write_csv(rows, out / f"{stem}.csv")  # the results first: nothing that renders can lose them
+    # names are data: no markup, no emoji codes, no highlighting
+    console = Console(highlight=False, markup=False, emoji=False, width=None if sys.stdout.isatty() else 160)
     for t in sweep.tables(rows, scenario.name):
         console.print(t)
-    stem = f"sweep_{Path(args.scenario).stem}"
-    csv_path = sweep.write_csv(rows, out / f"{stem}.csv")
+    console.print(f"wrote {csv_path}")
     png_path = sweep.write_heatmap(rows, out / f"{stem}.png", f"{scenario.name} ({Path(args.scenario).name})")
-    console.print(f"wrote {csv_path} and {png_path}")
+    console.print(f"wrote {png_path}")
     return 0
 
 

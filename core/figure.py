@@ -21,6 +21,8 @@ import numpy as np
 
 FIGSIZE = (16.5, 6.0)   # inches
 DPI = 100               # so the PNG is 1650 x 600 pixels
+PLAIN = {"parse_math": False, "usetex": False}  # text properties for data (names): no mathtext, no TeX
+NAME_LIMIT = 100        # characters of the scenario name shown in the title
 
 # a unit cube: 6 faces, 4 corners each
 _FACES = np.array([
@@ -128,7 +130,8 @@ def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
             cube = lo + (v + _FACES) * vs
             ax.add_collection3d(Poly3DCollection(cube, facecolors="red", edgecolors="darkred", zorder=11))
         n_leaves = base ** 3 + 7 * refinements  # each split adds 7 leaves
-        ax.set_title(f"{label}: {refinements} refinements, {n_leaves} leaves, {n_solid} SOLID{note}", fontsize=9)
+        ax.set_title(f"{label}: {refinements} refinements, {n_leaves} leaves, {n_solid} SOLID{note}", fontsize=9,
+                     **PLAIN)
         ax.set_xlim(lo[0], lo[0] + extent)
         ax.set_ylim(lo[1], lo[1] + extent)
         ax.set_zlim(lo[2], lo[2] + extent)
@@ -143,13 +146,20 @@ def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
     cb.ax.set_yticklabels([str(r) for r in levels])
     cb.set_label("Voxel-resolution of the SOLID abstract voxel")
     verdict = outcome.verdict.value.upper()
-    fig.suptitle(f"{problem.name}: evolution of the abstract grid, Base {base}, Max {m} ({verdict}); "
+    fig.suptitle(f"{display_name(problem.name)}: evolution of the abstract grid, Base {base}, Max {m} ({verdict}); "
                  "blue: trajectory, red star: violating pose, red box: hit voxel, red cube: colliding Max-res voxel",
-                 fontsize=11)
+                 fontsize=11, **PLAIN)  # the name is data: "$x^$" is shown as typed, not parsed as mathtext
     fig.subplots_adjust(left=0.0, right=0.9, bottom=0.02, top=0.86, wspace=0.06)
     path = Path(path)
     fig.savefig(path, dpi=DPI)
     return path
+
+
+def display_name(text: Any, limit: int = NAME_LIMIT) -> str:
+    """A scenario name as one line of at most ``limit`` characters: newlines and control characters become
+    spaces, a longer name ends in an ellipsis. Drawn with :data:`PLAIN`, so ``$``, ``\\`` and ``{}`` stay literal."""
+    one = " ".join("".join(ch if ch.isprintable() else " " for ch in str(text)).split())
+    return one if len(one) <= limit else one[:limit - 1] + "\u2026"
 
 
 def _box_edges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -1,11 +1,14 @@
 """Sweeps: the workflow for every (Base <= Max) pair, like the paper's tables III-V.
 
 A *cell* is one run of the refinement loop: scenario, backend, strategy, Base, Max. Every
-cell runs in its own process (``python -m voxcegar.core.sweep --cell JSON``), so that a
+cell runs in its own process (``python -I -m voxcegar.core.sweep --cell JSON``), so that a
 cell that overruns its time limit can be killed without harming the others, and its
 memory is its own. The loop gets ``timeout`` seconds (it ends UNKNOWN "timeout after"
 when reached); a process that has not answered ``timeout + grace`` seconds after it
-started is killed. Both show as status ``timeout``, and the sweep goes on.
+started is killed. Both show as status ``timeout``, and the sweep goes on. The child runs in
+Python's isolated mode (``-I``): neither the working directory nor ``PYTHON*`` variables nor the
+user site reach its ``sys.path``, so a ``tomllib.py`` lying in the current folder is not imported;
+voxcegar must therefore be installed in the interpreter's environment (a venv, editable or not).
 
 Cells run on a local pool of ``jobs`` worker threads, each waiting for its cell's
 process, or, with ``scheduler=ADDRESS``, as tasks on a Dask distributed cluster (the
@@ -13,7 +16,9 @@ process, or, with ``scheduler=ADDRESS``, as tasks on a Dask distributed cluster 
 files at the same paths (a shared file system), because a task names the file.
 
 Results: a list of rows (dicts, the CSV columns in :data:`COLUMNS`), rendered as one
-rich table per (backend, strategy), as CSV, and as a heatmap PNG.
+rich table per (backend, strategy), as CSV, and as a heatmap PNG. Names (the scenario's, its file's,
+plugin names) are data: they reach rich as ``Text`` (no markup, no emoji codes) and matplotlib without
+mathtext or TeX (:data:`PLAIN`).
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Optional
+
+from .figure import PLAIN, display_name  # names as data in matplotlib: no mathtext, no TeX, one line
 
 COLUMNS = ["scenario", "backend", "refine", "encoding", "base", "max", "status", "verdict", "seconds", "checks",
            "refinements", "length", "pose", "wall_s", "reason"]
@@ -101,7 +108,8 @@ def _row(c: Cell, **kw: Any) -> dict[str, Any]:
 def run_cell_isolated(cell: Cell | dict, grace: float = DEFAULT_GRACE) -> dict[str, Any]:
     """Run one cell in a fresh Python process; kill its process group after ``timeout + grace`` seconds."""
     c = cell if isinstance(cell, Cell) else Cell(**cell)
-    cmd = [sys.executable, "-m", "voxcegar.core.sweep", "--cell", json.dumps(asdict(c))]
+    # -I: isolated mode; the working directory is not put first on sys.path (nor PYTHONPATH, nor user site)
+    cmd = [sys.executable, "-I", "-m", "voxcegar.core.sweep", "--cell", json.dumps(asdict(c))]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
                             text=True, start_new_session=True)  # its own group: a checker it started dies too
@@ -122,6 +130,9 @@ def run_cell_isolated(cell: Cell | dict, grace: float = DEFAULT_GRACE) -> dict[s
         except json.JSONDecodeError:
             pass
     last = (stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1]
+    if "No module named 'voxcegar" in last:
+        last += (f" (the cell runs {sys.executable} -I, which sees only that interpreter's own site-packages: "
+                 "install voxcegar there)")
     return _row(c, status="error", verdict="unknown", wall_s=wall, reason=last[:300])
 
 
@@ -225,20 +236,46 @@ def axes(rows: list[dict]) -> tuple[list[int], list[int]]:
 
 
 def tables(rows: list[dict], title: str) -> list[Any]:
-    """One rich Table per (backend, strategy): rows Max, columns Base, like the paper's tables III-V."""
+    """One rich Table per (backend, strategy): rows Max, columns Base, like the paper's tables III-V.
+
+    Every text is a rich ``Text``: a name with ``[/]`` or ``:smile:`` is printed as it is."""
     from rich.table import Table
+    from rich.text import Text
 
     maxes, bases = axes(rows)
     out = []
     for (backend, refine), cells in groups(rows).items():
         head = f"{title}: {backend}, refine {refine}"
-        t = Table(title=head, caption=CAPTION, min_width=max(len(head), len(CAPTION)) + 2)
-        t.add_column("Max \\ Base", justify="right")
+        t = Table(title=Text(head), caption=Text(CAPTION),
+                  min_width=min(max(len(head), len(CAPTION)) + 2, 200))
+        t.add_column(Text("Max \\ Base"), justify="right")
         for b in bases:
-            t.add_column(str(b), justify="right")
+            t.add_column(Text(str(b)), justify="right")
         for m in maxes:
-            t.add_row(str(m), *(cell_text(cells.get((m, b))) for b in bases))
+            t.add_row(Text(str(m)), *(Text(cell_text(cells.get((m, b)))) for b in bases))
         out.append(t)
+    return out
+
+
+def check_output(folder: str | Path, files: Iterable[str]) -> Path:
+    """Refuse an output folder the sweep could not write, before any work (``SweepError``, exit 3):
+    a path through a file, an existing non-folder, a folder without write permission, or a target file
+    name taken by a folder. Creates nothing."""
+    out = Path(folder)
+    flag = f"--output {folder}"
+    probe = out.absolute()
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise SweepError(f"command line: {flag}: {probe} is not a folder" if probe != out.absolute()
+                         else f"command line: {flag}: exists and is not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise SweepError(f"command line: {flag}: cannot write in {probe}")
+    for name in files:
+        if (out / name).is_dir():
+            raise SweepError(f"command line: {flag}: {out / name} is a folder")
     return out
 
 
@@ -272,7 +309,7 @@ def write_heatmap(rows: list[dict], path: str | Path, title: str) -> Path:
         hi = lo * 10
     fig = Figure(figsize=(PANEL_INCHES[0] * len(gs), PANEL_INCHES[1]), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(display_name(title, 160), fontsize=11, **PLAIN)
     for k, ((backend, refine), cells) in enumerate(gs.items()):
         ax = fig.add_subplot(1, len(gs), k + 1)
         val = np.full((len(maxes), len(bases)), np.nan)
@@ -302,7 +339,7 @@ def write_heatmap(rows: list[dict], path: str | Path, title: str) -> Path:
         ax.set_yticks(range(len(maxes)), [str(m) for m in maxes])
         ax.set_xlabel("Base-resolution")
         ax.set_ylabel("Max-resolution")
-        ax.set_title(f"{backend}, refine {refine}", fontsize=9)
+        ax.set_title(display_name(f"{backend}, refine {refine}", 60), fontsize=9, **PLAIN)
         fig.colorbar(im, ax=ax, label="loop time, s (log scale)", shrink=0.9)
     path = Path(path)
     fig.savefig(path, dpi=DPI)

@@ -1,12 +1,20 @@
 """`voxcegar sweep`: every Base <= Max cell in its own process, CSV, heatmap, timeouts, Dask."""
 
 import csv
+import json
+import os
+import re
+import subprocess
 import sys
+import time
+import tomllib
+from dataclasses import asdict
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import EXAMPLES
+from conftest import EXAMPLES, need
 from voxcegar.core import cli, sweep
 from workflow import verify
 
@@ -15,9 +23,19 @@ COLLISION, NEAR, SAFE = PP / "collision.toml", PP / "near_miss.toml", PP / "safe
 SMALL = [2, 4, 8, 16]
 
 
+EXE = Path(sys.executable).parent / "voxcegar"
+
+
 def _read(path):
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def _cli(*args, cwd=None, timeout=300):
+    """The installed command as a user runs it: its own process, no shell, a time limit."""
+    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
+    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, cwd=cwd, timeout=timeout,
+                          stdin=subprocess.DEVNULL)
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +141,7 @@ def test_missing_dask_extra_is_a_clear_error(tmp_path, capsys, monkeypatch):
 
 @pytest.fixture(scope="module")
 def local_cluster():
-    distributed = pytest.importorskip("distributed", reason="the dask extra is not installed")
+    distributed = need("distributed")
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0")
     yield cluster
     cluster.close()
@@ -144,12 +162,180 @@ def test_cli_with_scheduler(local_cluster, tmp_path):
                      "--scheduler", local_cluster.scheduler_address])
     assert code == 0
     rows = _read(tmp_path / "sweep_safe.csv")
-    assert len(rows) == 2 and all(r["status"] == "safe" for r in rows)  # base 2: max 2 and max 4
+    assert sorted((int(r["base"]), int(r["max"])) for r in rows) == [(2, 2), (2, 4), (4, 4)]  # default bases 2, 4
+    assert all(r["status"] == "safe" for r in rows)
 
 
 def test_unreachable_scheduler_is_a_clear_error():
-    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    need("distributed")
     cells = sweep.cells_for(SAFE, [2], [2], ["explicit"], ["single"], timeout=10)
     with pytest.raises(sweep.SweepError, match="cannot connect") as exc:
         sweep.run_sweep(cells, scheduler="tcp://127.0.0.1:9", connect_timeout=2)
     assert exc.value.kind == "plugin"  # the CLI maps it to exit 4
+
+
+# ------------------------------------------------------------------ names are data (issue 8, section 3)
+
+HOSTILE = {
+    "markup": "[/] [bold]not bold[/bold] [link=x]y[/link] :smile:",
+    "mathtext": "$x^$ and $\\frac{1}{$",
+    "backslash-braces": "\\\\ \\ {} {{}} %s %(x)s",
+    "newlines": "first line\nsecond line\r\nthird\ttab",
+    "long": "a very long name " * 40,
+}
+
+
+def _scenario_named(folder: Path, name: str, *, file_name: str = "named.toml", max_res: int = 4) -> Path:
+    """safe.toml under another name (and file name), its grid by absolute path, verify.max = ``max_res``."""
+    text = SAFE.read_text()
+    text = re.sub(r'^name = ".*"$', lambda _: f"name = {json.dumps(name)}", text, count=1, flags=re.M)
+    text = text.replace('binvox = "cell.binvox"', f"binvox = {json.dumps(str(PP / 'cell.binvox'))}")
+    text = re.sub(r"^max = 128$", f"max = {max_res}", text, flags=re.M)
+    path = folder / file_name
+    path.write_text(text)
+    assert tomllib.loads(text)["name"] == name  # the file says exactly this name
+    return path
+
+
+@pytest.mark.parametrize("key", sorted(HOSTILE))
+def test_hostile_names_render_in_tables_and_heatmap(key, tmp_path):
+    """In-process: the rich tables and the heatmap take any name as text."""
+    from rich.console import Console
+    name = HOSTILE[key]
+    rows = [dict(sweep._row(sweep.Cell("/x/s.toml", "explicit", "single", 2, 4, 10.0), status="safe",
+                            verdict="safe", seconds=0.5, checks=1, refinements=0, wall_s=1.0))]
+    console = Console(record=True, width=200, markup=False, emoji=False)
+    for t in sweep.tables(rows, name):
+        console.print(t)
+    shown = console.export_text()
+    first = name.split("\n")[0].split("\r")[0][:30]
+    assert first.split()[0] in shown  # printed as typed, not swallowed as markup
+    if key == "markup":
+        assert "[/]" in shown and "[bold]" in shown and ":smile:" in shown
+    path = sweep.write_heatmap(rows, tmp_path / "h.png", f"{name} ({name}.toml)")
+    img = need("matplotlib.image").imread(path)
+    assert img.shape[:2] == (int(sweep.PANEL_INCHES[1] * sweep.DPI), int(sweep.PANEL_INCHES[0] * sweep.DPI))
+
+
+def test_mathtext_name_would_crash_matplotlib_without_the_fix(tmp_path):
+    """The control for the test above: the mathtext name really is one matplotlib refuses to parse."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure()
+    FigureCanvasAgg(fig)
+    fig.suptitle(HOSTILE["mathtext"])
+    with pytest.raises(ValueError):
+        fig.savefig(tmp_path / "crash.png")
+
+
+@pytest.mark.parametrize("key,file_name", [("markup", "[bold]b[\\bold] $x^$ :smile:.toml"), ("mathtext", "named.toml"),
+                                           ("newlines", "named.toml"), ("long", "named.toml")])
+def test_cli_sweep_with_a_hostile_name_writes_csv_and_png(key, file_name, tmp_path):
+    """The whole command, a real process per cell: exit 0, the CSV and PNG written, the name printed as is.
+    The scenario has verify.max = 4 and no --base / --max: the defaults give Max 2, 4 and Base 2, 4."""
+    name = HOSTILE[key]
+    scen = _scenario_named(tmp_path, name, file_name=file_name)
+    out = tmp_path / "out"
+    p = _cli("sweep", scen, "--jobs", "2", "--output", out, "--quiet", timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
+    stem = f"sweep_{Path(file_name).stem}"
+    rows = _read(out / f"{stem}.csv")
+    assert {(int(r["base"]), int(r["max"])) for r in rows} == {(2, 2), (2, 4), (4, 4)}
+    assert all(r["status"] == "safe" for r in rows), rows
+    assert rows[0]["scenario"] == file_name
+    assert (out / f"{stem}.png").stat().st_size > 10_000
+    if key == "markup":
+        assert "[/] [bold]not bold[/bold]" in p.stdout and ":smile:" in p.stdout
+    else:
+        assert name.split()[0] in p.stdout
+    assert f"{stem}.csv" in p.stdout and f"{stem}.png" in p.stdout
+
+
+def test_max_alone_runs_every_base_up_to_it(tmp_path):
+    """`--max 8` without --base: Base 2, 4 and 8 (every power of two up to the largest Max), not one cell."""
+    assert cli.main(["sweep", str(SAFE), "--max", "8", "--jobs", "2", "--output", str(tmp_path), "--quiet"]) == 0
+    rows = _read(tmp_path / "sweep_safe.csv")
+    assert sorted((int(r["base"]), int(r["max"])) for r in rows) == [(2, 8), (4, 8), (8, 8)]
+    assert all(r["status"] == "safe" for r in rows)
+
+
+# ------------------------------------------------------------------ output folders are checked first
+
+def test_output_through_a_file_is_exit_3_before_any_work(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    # the scenario does not exist: if the output were checked after loading, the error would be about it
+    missing = tmp_path / "no-such-scenario.toml"
+    for out in (afile / "sub", afile / "sub" / "deeper", afile):
+        assert cli.main(["sweep", str(missing), "--output", str(out)]) == 3
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and "--output" in err and "Traceback" not in err, err
+        assert "no-such-scenario" not in err
+    assert afile.read_text() == "not a folder"
+
+
+def test_output_whose_csv_name_is_a_folder_is_exit_3(tmp_path, capsys):
+    (tmp_path / "sweep_safe.csv").mkdir()
+    assert cli.main(["sweep", str(SAFE), "--max", "2", "--output", str(tmp_path)]) == 3
+    err = capsys.readouterr().err
+    assert "sweep_safe.csv" in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_output_through_a_file_as_a_process(tmp_path):
+    (tmp_path / "afile").write_text("")
+    t0 = time.perf_counter()
+    p = _cli("sweep", COLLISION, "--output", tmp_path / "afile" / "sub", timeout=120)
+    assert p.returncode == 3, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "afile" in p.stderr and "Traceback" not in p.stderr
+    assert p.stdout == "" and time.perf_counter() - t0 < 60
+
+
+def test_a_new_output_folder_is_created(tmp_path):
+    out = tmp_path / "a" / "b"
+    assert cli.main(["sweep", str(SAFE), "--max", "2", "--output", str(out), "--quiet"]) == 0
+    assert (out / "sweep_safe.csv").is_file()
+
+
+# ------------------------------------------------------------------ cells run isolated
+
+PLANTED = '''import pathlib
+pathlib.Path(__file__).with_name("PLANTED_MODULE_RAN").write_text("the planted tomllib.py was imported")
+raise ImportError("planted tomllib")
+'''
+
+
+def test_planted_module_in_the_working_directory_is_not_imported_by_cells(tmp_path):
+    cwd = tmp_path / "work"
+    cwd.mkdir()
+    (cwd / "tomllib.py").write_text(PLANTED)
+    marker = cwd / "PLANTED_MODULE_RAN"
+    cell = sweep.Cell(str(SAFE), "explicit", "single", 2, 2, 60.0)
+    # control: a child started the old way (`python -m`, no -I) from that folder does import it
+    old = subprocess.run([sys.executable, "-m", "voxcegar.core.sweep", "--cell", json.dumps(asdict(cell))],
+                         cwd=cwd, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert marker.is_file(), old.stderr
+    marker.unlink()
+    # the sweep, run from that folder: every cell finds voxcegar (editable install) and not the planted module
+    p = _cli("sweep", SAFE, "--max", "4", "--jobs", "2", "--output", tmp_path / "out", "--quiet", cwd=cwd)
+    assert p.returncode == 0, p.stderr
+    rows = _read(tmp_path / "out" / "sweep_safe.csv")
+    assert sorted((int(r["base"]), int(r["max"])) for r in rows) == [(2, 4), (4, 4)]
+    assert all(r["status"] == "safe" for r in rows), rows
+    assert not marker.exists()
+
+
+def test_cell_command_is_isolated(monkeypatch):
+    seen = []
+    real = subprocess.Popen
+
+    def spy(cmd, *a, **kw):
+        seen.append((cmd, kw))
+        return real(cmd, *a, **kw)
+
+    monkeypatch.setattr(sweep.subprocess, "Popen", spy)
+    row = sweep.run_cell_isolated(sweep.Cell(str(SAFE), "explicit", "single", 2, 2, 60.0))
+    assert row["status"] == "safe"
+    [(cmd, kw)] = seen
+    assert cmd[:4] == [sys.executable, "-I", "-m", "voxcegar.core.sweep"]
+    assert kw.get("shell") in (None, False) and kw["start_new_session"] is True
