@@ -100,42 +100,61 @@ def _pairs(lo: np.ndarray, dims: np.ndarray):
         yield t, idx
 
 
-def surface_voxels(tri: np.ndarray, resolution: int, occ: np.ndarray | None = None) -> np.ndarray:
-    """Mark every voxel of an n^3 grid that a triangle touches (exact SAT, inclusive).
+def surface_voxels(tri: np.ndarray, resolution: int, occ: np.ndarray | None = None,
+                   vertex_error: float | np.ndarray = 0.0) -> np.ndarray:
+    """Mark every voxel of an n^3 grid that a triangle touches (SAT, inclusive, never misses).
 
     tri : (F, 3, 3) float, vertices in voxel units (voxel (i, j, k) is [i, i+1] x [j, j+1] x [k, k+1]).
+    vertex_error : float or (F,) float, voxel units: how far each triangle's vertices may be from the
+    true ones (the caller's rounding); every voxel within that distance counts as touched too.
     Returns occ : (n, n, n) bool (the given one, or a new one), with the touched voxels set.
+
+    Any axis that separates the projections proves the closed box and the triangle disjoint, so the
+    axes need not be exact; only the projections must be, up to the slack. Hence all three vertices
+    are projected on the normal too (a sliver's computed normal is rounding noise, not perpendicular
+    to its edges), and the slack covers a bound on the float error of the projections.
     """
     n = resolution
     if occ is None:
         occ = np.zeros((n, n, n), dtype=bool)
-    h = 0.5 + _EPS
+    tri = np.asarray(tri, dtype=float)
+    if not len(tri):
+        return occ
+    # per-triangle half-side of the box: 0.5 + slack. A projection a.(t - c) computed in floats is off
+    # by at most 4.01 u |a|_1 M (M >= |t - c|_inf: the rounding of t - c, then of a 3-term dot product;
+    # u = 2^-53), and the box radius h |a|_1 by 2 u of itself, so a half-side of
+    # 0.5 + 1e-6 + 8 u M + vertex_error separates only what is disjoint from the closed box.
+    big = np.abs(tri).max(axis=(1, 2)) + n + 1.0
+    h = 0.5 + _EPS + 8 * 2.0 ** -53 * big + np.broadcast_to(np.asarray(vertex_error, dtype=float), big.shape)
     tmin = np.clip(tri.min(axis=1), -2.0, n + 1.0)
     tmax = np.clip(tri.max(axis=1), -2.0, n + 1.0)
-    # voxel i overlaps [tmin, tmax] (closed) iff i + 1 >= tmin and i <= tmax
-    lo = np.maximum(np.ceil(tmin - 1.0 - _EPS), 0).astype(np.int64)
-    hi = np.minimum(np.floor(tmax + _EPS), n - 1).astype(np.int64)
+    # voxel i overlaps [tmin, tmax] widened by the slack iff i + 1 >= tmin - s and i <= tmax + s
+    s = (h - 0.5)[:, None]
+    lo = np.maximum(np.ceil(tmin - 1.0 - s), 0).astype(np.int64)
+    hi = np.minimum(np.floor(tmax + s), n - 1).astype(np.int64)
     keep = np.all(hi >= lo, axis=1)
-    tri, lo, hi = tri[keep], lo[keep], hi[keep]
+    tri, lo, hi, h = tri[keep], lo[keep], hi[keep], h[keep]
     if not len(tri):
         return occ
     e = np.stack([tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 1], tri[:, 0] - tri[:, 2]], axis=1)  # (F, 3, 3)
-    normal = np.cross(e[:, 0], e[:, 1])
+    normal = np.cross(e[:, 0], e[:, 1])  # any vector is a valid axis; zero never separates
     nr = h * np.abs(normal).sum(axis=1)
     for t, idx in _pairs(lo, hi - lo + 1):
         v = tri[t] - (idx + 0.5)[:, None, :]  # (k, 3 vertices, 3) relative to the voxel centre
-        sep = np.abs(np.einsum("kj,kj->k", normal[t], v[:, 0])) > nr[t]
+        d = np.einsum("kj,kvj->kv", normal[t], v)  # (k, 3): every vertex on the normal
+        sep = (d.min(axis=1) > nr[t]) | (d.max(axis=1) < -nr[t])
         et = e[t]
+        ht = h[t]
         vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]  # (k, 3)
         for i in range(3):
             ex, ey, ez = et[:, i, 0:1], et[:, i, 1:2], et[:, i, 2:3]  # (k, 1)
             for p, r in ((ez * vy - ey * vz, np.abs(ez) + np.abs(ey)),   # edge x X
                          (ex * vz - ez * vx, np.abs(ez) + np.abs(ex)),   # edge x Y
                          (ey * vx - ex * vy, np.abs(ey) + np.abs(ex))):  # edge x Z
-                r = h * r[:, 0]
+                r = ht * r[:, 0]
                 p0, p1, p2 = p[:, 0], p[:, 1], p[:, 2]  # (column-wise: faster than p.min(axis=1))
                 sep |= (np.minimum(np.minimum(p0, p1), p2) > r) | (np.maximum(np.maximum(p0, p1), p2) < -r)
-        # (the 3 box-face axes are implied by the candidate range, which is inclusive by _EPS)
+        # (the 3 box-face axes are implied by the candidate range, which is inclusive by the slack)
         hit = idx[~sep]
         occ[hit[:, 0], hit[:, 1], hit[:, 2]] = True
     return occ
