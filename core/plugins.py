@@ -124,14 +124,15 @@ def _load_entry_points(wanted: Optional[list[str]]) -> None:
         if pm.has_plugin(ep_name) or pm.is_blocked(ep_name):
             continue
         where = f"plugin {ep_name!r} ({_dist_label(dist)}, entry point {ep.value})"
+        hint = " (VOXCEGAR_PLUGINS=name,... loads only the plugins it names)"
         try:
             plugin = ep.load()
         except Exception as exc:
-            raise PluginError(f"{where} cannot be imported: {type(exc).__name__}: {exc}") from exc
+            raise PluginError(f"{where} cannot be imported: {type(exc).__name__}: {exc}{hint}") from exc
         try:  # loads the (now imported) module again, registers it and records its distribution
             pm.load_setuptools_entrypoints(GROUP, name=ep_name)
         except Exception as exc:  # a hookimpl with unknown arguments, a name pluggy already knows, ...
-            raise PluginError(f"{where} cannot be registered: {type(exc).__name__}: {exc}") from exc
+            raise PluginError(f"{where} cannot be registered: {type(exc).__name__}: {exc}{hint}") from exc
         if pm.get_plugin(ep_name) is plugin:
             _entry_points.append(ep_name)
 

@@ -51,8 +51,8 @@ def shared_data() -> pathlib.Path:
 
 @pytest.fixture
 def entry_points(monkeypatch):
-    """Load installed entry-point plugins in this test: ``entry_points()`` loads all of them,
-    ``entry_points("a,b")`` only those; the manager forgets them afterwards."""
+    """Let this test load installed entry-point plugins: after ``entry_points()`` the next plugin lookup loads
+    all of them, after ``entry_points("a,b")`` only those; the manager forgets them afterwards."""
     from voxcegar.core import plugins
 
     def load(allow=None):
@@ -61,7 +61,6 @@ def entry_points(monkeypatch):
         else:
             monkeypatch.setenv("VOXCEGAR_PLUGINS", allow)
         plugins.reset()
-        plugins.load_plugins()
 
     yield load
     monkeypatch.undo()

@@ -1,17 +1,20 @@
 """`verify --figure`: the evolution of the abstract grid in three panels (start, middle, final)."""
 
+import dataclasses
+import json
+import re
 import time
+import tomllib
 
 import pytest
 
-from conftest import EXAMPLES
-from voxcegar.core import cli, plugins
+from conftest import EXAMPLES, need
+from voxcegar.core import cli, figure, plugins
 from voxcegar.core.loop import run
 from voxcegar.core.result import Verdict
 from workflow import problem_for
 
-mpimg = pytest.importorskip("matplotlib.image", reason="the figures extra (matplotlib) is not installed")
-from voxcegar.core import figure  # noqa: E402
+mpimg = need("matplotlib.image")
 
 PP = EXAMPLES / "pick_and_place"
 COLLISION, SAFE = PP / "collision.toml", PP / "safe.toml"
@@ -95,3 +98,74 @@ def test_no_snapshots_is_an_error(tmp_path):
             plugins.get_encoding("table")(), 2)
     with pytest.raises(ValueError, match="snapshots=True"):
         figure.draw_evolution(problem, o, tmp_path / "x.png")
+
+
+# ------------------------------------------------------------------ names are data (issue 8, section 3)
+
+HOSTILE = ["$x^$", "$\\frac{1}{$ and $$", "\\", "\\\\ \\n \\", "{}", "{0} {name} %s", "line one\nline two\r\n\tthree",
+           "x" * 5000, "[/] [bold]b[/bold] :smile:", "a_b^c ~ # & % $$ \\textbf{no}"]
+
+
+@pytest.fixture(scope="module")
+def safe_run():
+    return _run(SAFE, 2, 16)
+
+
+def _captured_titles(monkeypatch):
+    """Record the texts of every figure saved, after the real savefig ran (the PNG is really rendered)."""
+    from matplotlib.figure import Figure
+    seen = []
+    real = Figure.savefig
+
+    def savefig(self, *a, **kw):
+        out = real(self, *a, **kw)
+        seen.append([(t.get_text(), t.get_parse_math()) for t in self.texts]
+                    + [(ax.get_title(), ax.title.get_parse_math()) for ax in self.axes])
+        return out
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    return seen
+
+
+@pytest.mark.parametrize("name", HOSTILE, ids=range(len(HOSTILE)))
+def test_hostile_scenario_names_render_as_typed(safe_run, name, tmp_path, monkeypatch):
+    problem, o = safe_run
+    seen = _captured_titles(monkeypatch)
+    path = figure.draw_evolution(dataclasses.replace(problem, name=name), o, tmp_path / "n.png")
+    img = mpimg.imread(path)
+    assert img.shape[:2] == SIZE and img[..., :3].std() > 0.05
+    [texts] = seen
+    title = next(t for t, _ in texts if "evolution of the abstract grid" in t)
+    shown = title.split(": evolution of the abstract grid")[0]
+    one_line = " ".join(name.split())
+    assert "\n" not in title and "\r" not in title and "\t" not in title
+    if len(one_line) <= figure.NAME_LIMIT:
+        assert shown == one_line  # every character as typed: $, \\, {} are not interpreted
+    else:
+        assert len(shown) == figure.NAME_LIMIT and shown.endswith("\u2026") and one_line.startswith(shown[:-1])
+    assert all(parse is False for t, parse in texts if t)
+
+
+def test_a_mathtext_name_really_breaks_a_default_title(tmp_path):
+    """The control: with matplotlib's default text settings the first name is refused."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure()
+    FigureCanvasAgg(fig)
+    fig.suptitle(HOSTILE[0])
+    with pytest.raises(ValueError):
+        fig.savefig(tmp_path / "x.png")
+
+
+def test_cli_verify_figure_with_a_mathtext_name(tmp_path):
+    text = SAFE.read_text()
+    name = "$x^$ \\ {} [/] :smile:\nsecond line"
+    text = re.sub(r'^name = ".*"$', lambda _: f"name = {json.dumps(name)}", text, count=1, flags=re.M)
+    text = text.replace('binvox = "cell.binvox"', f"binvox = {json.dumps(str(PP / 'cell.binvox'))}")
+    scen = tmp_path / "named.toml"
+    scen.write_text(text)
+    assert tomllib.loads(text)["name"] == name
+    out = tmp_path / "f.png"
+    assert cli.main(["verify", str(scen), "--max", "16", "--base", "2", "--figure", str(out), "--quiet"]) == 0
+    img = mpimg.imread(out)
+    assert img.shape[:2] == SIZE and img[..., :3].std() > 0.05
