@@ -8,6 +8,7 @@ from typing import Any, Optional
 import numpy as np
 
 from .abstraction import Abstraction, Leaf
+from .contact import Contact, first_contact
 from .geometry import Stencil
 from .model import Model, evaluate
 from .motion import PoseGraph
@@ -21,7 +22,8 @@ class Counterexample:
     steps       : per state, {pose, segment, position (metres)}
     probe_voxel : the Max-res voxel the checker probed at the last step
     leaf        : the abstract voxel (leaf) containing it, which the model saw as SOLID
-    max_voxels  : touched Max-res voxels that are SOLID at the last pose (empty = spurious)
+    max_voxels  : touched Max-res voxels that are SOLID at the last pose (the over-approximation's view)
+    contact     : the first exact contact along the run against the Max grid, or None (spurious)
     """
 
     steps: list[dict[str, Any]]
@@ -31,6 +33,7 @@ class Counterexample:
     max_voxels: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))
     invariant: str = "no_collision"
     sphere: int = 0  # which of the gripper's spheres the probe belonged to
+    contact: Optional[Contact] = None
 
     @property
     def length(self) -> int:
@@ -42,7 +45,8 @@ class Counterexample:
 
     @property
     def real(self) -> bool:
-        return len(self.max_voxels) > 0
+        """The run really touches a SOLID Max voxel (exactly, along the motion)."""
+        return self.contact is not None
 
 
 def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
@@ -61,14 +65,29 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     sph = model.meta.get("sphere_input")
     cex.sphere = int(trace.steps[-1][sph]) if sph else 0
     cex.max_voxels = stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy)
-    return cex
-
-
-def nearest_voxel(cex: Counterexample, graph: PoseGraph, abstraction: Abstraction) -> Optional[tuple[int, int, int]]:
-    """Of the real colliding Max voxels, the one whose centre is nearest the sphere centre."""
-    if not cex.real:
-        return None
     g = abstraction.grid
-    centres = g.translate + (cex.max_voxels + 0.5) * g.voxel_size
-    d = np.linalg.norm(centres - graph.positions[cex.pose], axis=1)
-    return tuple(int(v) for v in cex.max_voxels[int(np.argmin(d))])  # type: ignore[return-value]
+    spheres = list(zip(stencil.offsets_m, stencil.radii))
+    poses = [st["pose"] for st in steps]
+
+    def contact_of(run: list[int]) -> Optional[Contact]:
+        return first_contact(graph.positions[run], spheres, stencil.clearance, g.occupancy, g.translate,
+                             g.voxel_size)
+
+    cex.contact = contact_of(poses)
+    if cex.contact is not None and cex.contact.step < len(steps) - 1:
+        cex.steps = steps[: cex.contact.step + 1]  # a non-shortest trace: the run ends at its first contact
+    if cex.contact is None:
+        # the last pose's inflated sphere also covers half of each step out of it: every run through
+        # the pose goes on along one of them, so a contact there is a real contact of a longer run
+        best: Optional[tuple[float, int, Contact]] = None
+        for q in graph.successors[cex.pose]:
+            if q == cex.pose:
+                continue
+            c = contact_of(poses + [q])
+            if c is not None and (best is None or (c.fraction, q) < best[:2]):
+                best = (c.fraction, q, c)
+        if best is not None:
+            q, cex.contact = best[1], best[2]
+            cex.steps = steps + [{"pose": q, "segment": graph.segment_names[int(graph.segment_of[q])],
+                                  "position": [round(float(v), 6) for v in graph.positions[q]]}]
+    return cex

@@ -114,6 +114,9 @@ def _classify(exc: Exception) -> tuple[int, str]:
         return EXIT_PLUGIN, str(exc)
     if isinstance(exc, _InputError):
         return EXIT_INPUT, str(exc)
+    from .geometry import StencilError
+    if isinstance(exc, StencilError):
+        return EXIT_INPUT, str(exc)
     if type(exc).__name__ == "InstallError":
         return EXIT_INSTALL, str(exc)
     return EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)"
@@ -165,10 +168,29 @@ def _verify(args: argparse.Namespace) -> int:
     if base > grid.resolution:
         raise _InputError(f"{'command line' if args.base is not None else args.scenario}: verify.base = {base}: "
                           f"above Max-resolution {grid.resolution}")
+    from .geometry import StencilError
+    from .loop import PrepareTimeout
+    deadline = None if cfg["timeout"] is None else t0 + cfg["timeout"]
     try:
-        problem = prepare(scenario, grid)
+        problem = prepare(scenario, grid, deadline=deadline)
     except MotionError as exc:
         raise _InputError(f"{args.scenario}: {exc}") from None
+    except StencilError as exc:
+        raise _InputError(f"{args.scenario}: robot: {exc}") from None
+    except PrepareTimeout as exc:
+        # no verdict without a check: UNKNOWN, with the limit the user gave
+        from .report import unknown_report
+        report = unknown_report(name=scenario.name, scenario=str(args.scenario),
+                                reason=f"timeout after {cfg['timeout']:g} s (the limit given), while {exc}",
+                                backend=backend.name, backend_detail=backend_detail, base=base,
+                                max_res=grid.resolution, refine=refiner.name, encoding=encoding.name,
+                                paper_mode=args.paper_mode, clearance=scenario.clearance,
+                                notes=notes, warnings=list(scenario.warnings))
+        report["seconds_total"] = round(time.perf_counter() - t0, 4)
+        print(_verdict_line(report), flush=True)
+        if args.json:
+            write_json(report, args.json)
+        return EXIT_UNKNOWN
     notes, grid_warnings = split_warnings(notes)
     problem.warnings += grid_warnings
     problem.notes = notes + problem.notes
@@ -181,31 +203,47 @@ def _verify(args: argparse.Namespace) -> int:
     console = _console(args.quiet)
     tty = sys.stdout.isatty() and not args.quiet
     progress, stop = _progress(tty, console)
-    # the time limit counts from the start of the command, loading and preparation included
-    budget = None if cfg["timeout"] is None else max(0.0, cfg["timeout"] - (time.perf_counter() - t0))
     try:
+        # the time limit counts from the start of the command, loading and preparation included
         outcome = run(problem, backend, refiner, encoding, base, paper_mode=args.paper_mode,
-                      timeout=budget, progress=progress, snapshots=bool(args.figure))
+                      timeout=cfg["timeout"], started=t0, progress=progress, snapshots=bool(args.figure))
     finally:
         stop()
     report = build_report(problem, outcome, scenario=str(args.scenario), backend=backend.name,
                           backend_detail=backend_detail, base=base, max_res=grid.resolution,
                           refine=refiner.name, encoding=encoding.name, paper_mode=args.paper_mode)
     report["seconds_total"] = round(time.perf_counter() - t0, 4)
-    if args.json:
-        write_json(report, args.json)
+    code = {"safe": EXIT_SAFE, "unsafe": EXIT_UNSAFE}.get(report["verdict"], EXIT_UNKNOWN)
+    # the verdict first: an output step that fails afterwards must not hide it
+    if args.quiet:
+        print(_verdict_line(report), flush=True)
+    else:
+        render(report, console)
+    failed = []
+    for what, write in (("--json", lambda: write_json(report, args.json) if args.json else None),
+                        ("--figure", lambda: _figure(problem, outcome, args.figure) if args.figure else None)):
+        try:
+            write()
+        except Exception as exc:  # report it, keep the verdict's exit code
+            if args.debug:
+                raise
+            failed.append(f"{what}: {type(exc).__name__}: {exc}")
+            continue
+        path = args.json if what == "--json" else args.figure
+        if path and not args.quiet:
+            print(f"wrote {path}", file=sys.stderr)
     kept = [it.stats["files"] for it in outcome.iterations if "files" in it.stats]
     if kept:
         print(f"voxcegar: kept the checker's files of {len(kept)} check(s): {kept[0]}"
               + (f" .. {kept[-1]}" if len(kept) > 1 else ""), file=sys.stderr)
-    if args.figure:
-        from .figure import draw_evolution
-        draw_evolution(problem, outcome, args.figure)
-    if args.quiet:
-        print(_verdict_line(report))
-    else:
-        render(report, console)
-    return {"safe": EXIT_SAFE, "unsafe": EXIT_UNSAFE}.get(report["verdict"], EXIT_UNKNOWN)
+    for f in failed:
+        print(f"voxcegar: error: could not write {f}", file=sys.stderr)
+    return code  # the verdict's code even when an output failed (said on stderr above)
+
+
+def _figure(problem: Any, outcome: Any, path: str) -> None:
+    from .figure import draw_evolution
+    draw_evolution(problem, outcome, path)
 
 
 def _named(scenario: Any, given: dict[str, Any], key: str, name: str, pick: Any) -> Any:

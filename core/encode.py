@@ -149,6 +149,8 @@ def build_model(graph: PoseGraph, stencil: Stencil, view: EnvView, encoding: Enc
                 name: str = "voxcegar") -> Model:
     """The collision model of ``graph`` against the abstraction in ``view``."""
     P, R, Q, M, S = graph.n_poses, stencil.reach, stencil.q, stencil.max_res, stencil.n_spheres
+    if stencil.n_poses != P:
+        raise ValueError(f"stencil has {stencil.n_poses} poses, the graph {P}")
     pose = Var("pose")
     # one sphere: tables by pose; several: the input `sph` picks the sphere, tables by sph * P + pose
     row = pose if S == 1 else Var("sph") * P + pose
@@ -160,9 +162,27 @@ def build_model(graph: PoseGraph, stencil: Stencil, view: EnvView, encoding: Enc
         defines[f"v{a}"] = Var(f"c{a}") + Var(f"o{a}")
         gidx = (Var(f"o{a}") + R) * Q + Var(f"f{a}")
         defines[f"g{a}"] = Lookup(tuple(int(v) for v in stencil.gap2), gidx, 0)
-    threshold: Expr = Const(int(stencil.threshold[0])) if S == 1 else \
-        Lookup(tuple(int(t) for t in stencil.threshold), Var("sph"), 0)
-    defines["reach"] = (Var("gx") + Var("gy") + Var("gz")).le(threshold)
+    thr = stencil.threshold.ravel()
+    threshold: Expr = Const(int(thr[0])) if (thr == thr[0]).all() else \
+        Lookup(tuple(int(t) for t in thr), row, int(thr.max()))
+    loose = (Var("gx") + Var("gy") + Var("gz")).le(threshold)
+    if stencil.exact:
+        # rows made exact (docs/geometry.md): per (ox, oy) the interval of oz the inflated sphere meets
+        rows = sorted(stencil.exact)
+        k = (2 * R + 1) ** 2
+        erow = np.full(S * P, -1, dtype=np.int64)
+        for e, (s, p) in enumerate(rows):
+            erow[s * P + p] = e
+        zlo = np.concatenate([stencil.exact[r][0].ravel() for r in rows])
+        zhi = np.concatenate([stencil.exact[r][1].ravel() for r in rows])
+        defines["erow"] = Lookup(tuple(int(v) for v in erow), row, -1)
+        zidx = Var("erow") * k + (Var("ox") + R) * (2 * R + 1) + (Var("oy") + R)
+        defines["zlo"] = Lookup(tuple(int(v) for v in zlo), zidx, R + 1)
+        defines["zhi"] = Lookup(tuple(int(v) for v in zhi), zidx, -R - 1)
+        exact = conj([Var("oz").ge(Var("zlo")), Var("oz").le(Var("zhi"))])
+        defines["reach"] = Case(((Var("erow").ge(0), exact),), loose)
+    else:
+        defines["reach"] = loose
     defines["inside"] = conj([c for v in (VX, VY, VZ) for c in (v.ge(0), v.le(M - 1))])
     defines["solid"] = encoding.solid(view)
     defines["hit"] = conj([Var("reach"), Var("inside"), Var("solid")])

@@ -1,82 +1,167 @@
-"""Which Max-res voxels the gripper sphere can touch at each pose, soundly for the motion.
+"""Which Max-res voxels each robot sphere may touch at each pose, soundly for the motion.
 
-Soundness between poses: consecutive poses are at most ``spacing`` apart, so every
-point of the straight motion between them is within ``spacing / 2`` of one of the
-two. A sphere of radius ``radius + spacing / 2`` at each pose therefore covers the
-whole swept volume. The test is done in integers so that every backend computes
-exactly the same thing from the model:
+Soundness between poses: every point of the straight motion between two consecutive poses
+is within half their distance of one of them. Each pose ``p`` therefore gets its own
+inflation ``h_p``, half the longest step into or out of it (``PoseGraph.inflation``), and
+a sphere of radius ``radius + clearance + h_p`` at every pose covers the whole swept volume
+(with the clearance). The test is done in integers so that every backend computes exactly
+the same thing from the model. A row is one (sphere, pose):
 
-* each sphere centre (pose + the sphere's offset) in voxel units is split into its voxel ``c`` and a sub-voxel
-  cell ``f`` in ``0..Q-1`` (Q sub-cells per voxel edge);
-* for a probe offset ``o`` (voxel ``c + o``), the per-axis gap in 1/Q voxel units
-  between the sub-cell and the voxel is ``max(0, o*Q - (f+1), f - (o+1)*Q)``,
-  a lower bound of the true gap;
-* the voxel is touched when the sum of squared gaps is at most ``(rho * Q)^2``,
-  ``rho`` the inflated radius in voxels.
+* the sphere centre in voxel units is split into its voxel ``c`` and a sub-voxel cell ``f`` in
+  ``0..Q-1`` (Q sub-cells per voxel edge);
+* for a probe offset ``o`` (voxel ``c + o``), the per-axis gap in 1/Q voxel units between the
+  sub-cell and the voxel is ``max(0, o*Q - (f+1), f - (o+1)*Q)``, a lower bound of the true gap;
+* the voxel is touched when the sum of squared gaps is at most the row's threshold
+  ``floor((rho * Q)^2)``, ``rho`` the inflated radius in voxels.
 
-The test never misses a voxel the inflated sphere meets. It may add voxels up to
-``sqrt(3) / Q`` voxel edges beyond the inflated sphere, so the total looseness is
-at most ``spacing / 2 + sqrt(3) * voxel_size / Q`` metres.
+This never misses a voxel the inflated sphere meets, and may add voxels up to ``sqrt(3) / Q``
+voxel edges beyond it. Where that looseness matters (a row whose loose test touches a voxel
+that is SOLID in the Max grid and that the inflated sphere does not meet), the row is made
+*exact*: for each (ox, oy) it lists the interval of oz whose voxel the inflated sphere meets,
+computed from the float centre with a relative slack of ``EXACT_SLACK`` (the inclusive side).
+So a SOLID Max voxel is touched at a pose iff it is within the inflated radius, up to that slack.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
 
 import numpy as np
 
 SUBCELLS = 8  # Q
+#: relative slack of the exact rows, on the inclusive side (float rounding of the centre)
+EXACT_SLACK = 1e-9
+#: the probe box (2R+1)^3 above this is refused: it would not fit a checker (see issue 9)
+MAX_PROBES = 2**21
+
+Spheres = Sequence[tuple[Sequence[float], float]]
+
+
+class StencilError(ValueError):
+    """The probe geometry cannot be built within the limits (the sphere spans too many voxels)."""
+
+
+def _rho_threshold(rho: np.ndarray, q: int) -> np.ndarray:
+    # a hair of slack so that float rounding can only make the test more inclusive
+    return np.floor((rho * q) ** 2 * (1 + 1e-12) + 1e-9).astype(np.int64)
 
 
 @dataclass
 class Stencil:
-    """The probe geometry shared by the model encoder and the Max-res check.
+    """The probe geometry shared by the model encoder, the loop and the refinement strategies.
 
-    The gripper is S spheres, each at a fixed offset from the pose (translation only).
+    The robot is S spheres, each at a fixed offset from the pose (translation only); P poses.
 
-    centre_voxel : (S, P, 3) int, Max-res voxel containing each sphere centre (may be outside the grid)
+    centre_voxel : (S, P, 3) int, Max-res voxel of each sphere centre, clamped to -(R+1)..M+R
+                   (a centre farther out touches no voxel of the grid either way)
     subcell      : (S, P, 3) int in 0..Q-1
     reach        : R, probe offsets range over -R..R per axis (for every sphere)
     gap2         : ((2R+1) * Q,) int, squared gap by (offset + R) * Q + subcell
-    threshold    : (S,) int, the largest allowed sum of squared gaps per sphere
+    threshold    : (S, P) int, the largest allowed sum of squared gaps per row
+    rho          : (S, P) float, inflated radius per row in voxels (radius + clearance + inflation)
+    exact        : rows made exact: (sphere, pose) -> (zlo, zhi), each (2R+1, 2R+1) int by (ox+R, oy+R)
     """
 
+    centre: np.ndarray            # (S, P, 3) float, sphere centres in voxel units (unclamped)
     centre_voxel: np.ndarray
     subcell: np.ndarray
     reach: int
     gap2: np.ndarray
     threshold: np.ndarray
+    rho: np.ndarray
     max_res: int
     radii: list[float]            # metres, as given
-    inflated_radii: list[float]   # metres, radius + spacing / 2
+    offsets_m: list[tuple[float, float, float]]
+    clearance: float
+    voxel_size: float
+    translate: np.ndarray
     q: int = SUBCELLS
+    exact: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     @classmethod
     def build(cls, positions: np.ndarray, translate: np.ndarray, voxel_size: float, max_res: int,
-              spheres: "list[tuple[tuple[float, float, float], float]] | float", spacing: float,
+              spheres: "Spheres | float", inflation: "np.ndarray | float", clearance: float = 0.0,
               q: int = SUBCELLS) -> "Stencil":
         """positions (P, 3) metres; translate (3,) metres; voxel_size metres (Max-res);
-        spheres: [(offset (3,) metres, radius metres), ...], or one radius for a sphere at the pose."""
-        if not isinstance(spheres, list):
+        spheres: [(offset (3,) metres, radius metres), ...], or one radius for a sphere at the pose;
+        inflation: (P,) metres per pose (or one value for all), see ``PoseGraph.inflation``;
+        clearance: metres kept from every SOLID voxel."""
+        if not isinstance(spheres, (list, tuple)):
             spheres = [((0.0, 0.0, 0.0), float(spheres))]
-        pos = np.asarray(positions, dtype=float)
-        cvs, subs, thresholds, r_effs = [], [], [], []
-        for offset, radius in spheres:
-            c = (pos + np.asarray(offset, dtype=float) - np.asarray(translate, dtype=float)) / voxel_size
-            cv = np.floor(c).astype(np.int64)
-            cvs.append(cv)
-            subs.append(np.clip(np.floor((c - cv) * q).astype(np.int64), 0, q - 1))
-            r_eff = radius + spacing / 2.0
-            rho = r_eff / voxel_size
-            # a hair of slack so that float rounding can only make the test more inclusive
-            thresholds.append(int(np.floor((rho * q) ** 2 * (1 + 1e-12) + 1e-9)))
-            r_effs.append(float(r_eff))
-        reach = int(np.ceil(max(r_effs) / voxel_size)) + 1
+        pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+        infl = np.broadcast_to(np.asarray(inflation, dtype=float), (len(pos),))
+        radii = np.array([float(r) for _, r in spheres])
+        rho = (radii[:, None] + clearance + infl[None, :]) / voxel_size                  # (S, P)
+        rho_max = float(rho.max()) if rho.size else 0.0
+        reach = int(np.ceil(rho_max)) + 1
+        probes = (2 * reach + 1) ** 3
+        if probes > MAX_PROBES:
+            raise StencilError(f"a sphere of inflated radius {rho_max * voxel_size:.4g} m spans {2 * reach + 1} "
+                               f"Max-res voxels of {voxel_size:.4g} m per axis ({probes} probes per pose, over "
+                               f"the limit of {MAX_PROBES}); use a lower Max-resolution or smaller spheres")
         o = np.arange(-reach, reach + 1)[:, None]
         f = np.arange(q)[None, :]
         gap = np.maximum(0, np.maximum(o * q - (f + 1), f - (o + 1) * q))
-        return cls(np.stack(cvs), np.stack(subs), reach, (gap ** 2).ravel().astype(np.int64),
-                   np.array(thresholds, dtype=np.int64), max_res, [float(r) for _, r in spheres], r_effs, q)
+        st = cls(np.zeros((len(radii), 0, 3)), np.zeros((len(radii), 0, 3), dtype=np.int64),
+                 np.zeros((len(radii), 0, 3), dtype=np.int64), reach, (gap ** 2).ravel().astype(np.int64),
+                 np.zeros((len(radii), 0), dtype=np.int64), np.zeros((len(radii), 0)), max_res,
+                 [float(r) for r in radii], [tuple(float(v) for v in off) for off, _ in spheres],  # type: ignore[misc]
+                 float(clearance), float(voxel_size), np.asarray(translate, dtype=float), q)
+        st.add_poses(pos, infl)
+        return st
+
+    # ------------------------------------------------------------ building and changing rows
+
+    def add_poses(self, positions: np.ndarray, inflation: np.ndarray) -> None:
+        """Append poses (n, 3) metres with their inflation (n,) metres (their ids follow the last)."""
+        pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+        c = (pos[None, :, :] + np.asarray(self.offsets_m, dtype=float)[:, None, :] - self.translate) / self.voxel_size
+        cv = np.floor(c).astype(np.int64)
+        sub = np.clip(np.floor((c - cv) * self.q).astype(np.int64), 0, self.q - 1)
+        cv = np.clip(cv, -(self.reach + 1), self.max_res + self.reach)
+        rho = (np.asarray(self.radii)[:, None] + self.clearance + np.asarray(inflation, float)[None, :]) / self.voxel_size
+        self.centre = np.concatenate([self.centre, c], axis=1)
+        self.centre_voxel = np.concatenate([self.centre_voxel, cv], axis=1)
+        self.subcell = np.concatenate([self.subcell, sub], axis=1)
+        self.rho = np.concatenate([self.rho, rho], axis=1)
+        self.threshold = np.concatenate([self.threshold, _rho_threshold(rho, self.q)], axis=1)
+
+    def set_inflation(self, poses: np.ndarray, inflation: np.ndarray) -> None:
+        """New inflation (metres) for existing poses; it may only shrink (the reach stays)."""
+        poses = np.asarray(poses, dtype=np.int64)
+        rho = (np.asarray(self.radii)[:, None] + self.clearance + np.asarray(inflation, float)[None, :]) / self.voxel_size
+        self.rho[:, poses] = rho
+        self.threshold[:, poses] = _rho_threshold(rho, self.q)
+        for s in range(self.n_spheres):
+            for p in poses.tolist():
+                if (s, p) in self.exact:
+                    self.make_exact([(s, p)])
+
+    def make_exact(self, rows: "Sequence[tuple[int, int]]") -> None:
+        """Make rows (sphere, pose) exact: touched iff the inflated sphere meets the voxel (+ slack)."""
+        r = self.reach
+        o = np.arange(-r, r + 1)
+        for s, p in rows:
+            x = self.centre[s, p]
+            lo = self.centre_voxel[s, p][:, None] + o[None, :]                 # (3, 2R+1) voxel index
+            g = np.maximum(0.0, np.maximum(lo - x[:, None], x[:, None] - (lo + 1)))
+            g2 = g * g
+            lim = self.rho[s, p] ** 2 * (1 + EXACT_SLACK) + EXACT_SLACK
+            ok = (g2[0][:, None, None] + g2[1][None, :, None] + g2[2][None, None, :]) <= lim  # (ox, oy, oz)
+            anyz = ok.any(axis=2)
+            zlo = np.where(anyz, np.argmax(ok, axis=2) - r, r + 1)
+            zhi = np.where(anyz, 2 * r - np.argmax(ok[:, :, ::-1], axis=2) - r, -r - 1)
+            self.exact[(int(s), int(p))] = (zlo.astype(np.int64), zhi.astype(np.int64))
+
+    def copy(self) -> "Stencil":
+        """An independent copy (the loop refines the motion on its own copy)."""
+        import dataclasses
+        return dataclasses.replace(self, centre=self.centre.copy(), centre_voxel=self.centre_voxel.copy(),
+                                   subcell=self.subcell.copy(), threshold=self.threshold.copy(),
+                                   rho=self.rho.copy(), exact=dict(self.exact))
+
+    # ------------------------------------------------------------ queries
 
     @property
     def n_poses(self) -> int:
@@ -91,41 +176,94 @@ class Stencil:
         r = np.arange(-self.reach, self.reach + 1)
         return np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
 
+    def chunk_poses(self, budget_bytes: int = 256 * 2**20) -> int:
+        """How many poses one vectorised pass may take: about 40 bytes per (pose, probe)."""
+        return max(1, int(budget_bytes // (40 * (2 * self.reach + 1) ** 3)))
+
     def touched(self, pose: int) -> np.ndarray:
-        """(n, 3) int: the Max-res voxels (inside the grid) the gripper may touch at ``pose``, unique."""
+        """(n, 3) int: the Max-res voxels (inside the grid) the robot may touch at ``pose``, unique."""
         return _unique_rows(self.touched_many(np.array([pose]))[1], self.max_res)
 
     def touched_many(self, poses: np.ndarray, sphere: "int | None" = None) -> tuple[np.ndarray, np.ndarray]:
         """For poses (n,): (pose id per touched voxel (m,), Max-res voxel (m, 3)), inside the grid only.
 
         All spheres (voxels touched by two spheres appear twice), or only ``sphere``."""
-        poses = np.asarray(poses, dtype=np.int64)
-        off = self.offsets()
-        g = self.gap2
-        base = (off + self.reach) * self.q                              # (K, 3)
         out_p, out_v = [], []
         for s in range(self.n_spheres) if sphere is None else [sphere]:
-            idx = base[None, :, :] + self.subcell[s, poses][:, None, :]     # (n, K, 3)
-            total = g[idx[..., 0]] + g[idx[..., 1]] + g[idx[..., 2]]        # (n, K)
-            vox = self.centre_voxel[s, poses][:, None, :] + off[None, :, :]  # (n, K, 3)
-            ok = (total <= self.threshold[s]) & np.all((vox >= 0) & (vox < self.max_res), axis=-1)
-            p_idx, k_idx = np.nonzero(ok)
-            out_p.append(poses[p_idx])
-            out_v.append(vox[p_idx, k_idx])
+            p, v, _ = self._touched_rows(s, np.asarray(poses, dtype=np.int64))
+            out_p.append(p)
+            out_v.append(v)
         return np.concatenate(out_p), np.concatenate(out_v)
 
-    def envelope(self, chunk: int = 256) -> np.ndarray:
-        """(m, 3) int: every Max-res voxel some pose may touch (the swept envelope), unique."""
-        parts = [self.touched_many(np.arange(s, min(s + chunk, self.n_poses)))[1]
-                 for s in range(0, self.n_poses, chunk)]
+    def _touched_rows(self, s: int, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        off = self.offsets()
+        r, q = self.reach, self.q
+        base = (off + r) * q                                                # (K, 3)
+        idx = base[None, :, :] + self.subcell[s, poses][:, None, :]         # (n, K, 3)
+        g = self.gap2
+        ok = (g[idx[..., 0]] + g[idx[..., 1]] + g[idx[..., 2]]) <= self.threshold[s, poses][:, None]
+        for i, p in enumerate(poses.tolist()):
+            if (s, p) in self.exact:
+                zlo, zhi = self.exact[(s, p)]
+                lo = zlo[off[:, 0] + r, off[:, 1] + r]
+                hi = zhi[off[:, 0] + r, off[:, 1] + r]
+                ok[i] = (off[:, 2] >= lo) & (off[:, 2] <= hi)
+        vox = self.centre_voxel[s, poses][:, None, :] + off[None, :, :]    # (n, K, 3)
+        ok &= np.all((vox >= 0) & (vox < self.max_res), axis=-1)
+        p_idx, k_idx = np.nonzero(ok)
+        return poses[p_idx], vox[p_idx, k_idx], k_idx
+
+    def loose_rows(self, poses: np.ndarray, occupancy: np.ndarray) -> list[tuple[int, int]]:
+        """Rows (sphere, pose) among ``poses`` whose loose test touches a SOLID voxel of ``occupancy``
+        (M, M, M) that the inflated sphere does not meet: where the sub-cell looseness matters."""
+        out = []
+        for s in range(self.n_spheres):
+            p, v, _ = self._touched_rows(s, np.asarray(poses, dtype=np.int64))
+            solid = occupancy[v[:, 0], v[:, 1], v[:, 2]]
+            p, v = p[solid], v[solid]
+            if not len(p):
+                continue
+            x = self.centre[s, p]
+            gap = np.maximum(0.0, np.maximum(v - x, x - (v + 1)))
+            far = np.sum(gap * gap, axis=1) > self.rho[s, p] ** 2 * (1 + EXACT_SLACK) + EXACT_SLACK
+            out += [(s, int(pp)) for pp in np.unique(p[far]) if (s, int(pp)) not in self.exact]
+        return out
+
+    def envelope(self, poses: "np.ndarray | None" = None, occupancy: "np.ndarray | None" = None,
+                 deadline: Optional[float] = None) -> np.ndarray:
+        """(m, 3) int: every Max-res voxel some pose (default: all) may touch, unique.
+
+        With ``occupancy`` (the Max grid), rows where the looseness matters are made exact first.
+        ``deadline`` (time.perf_counter seconds) raises :class:`TimeoutError` when passed."""
+        import time
+        poses = np.arange(self.n_poses) if poses is None else np.asarray(poses, dtype=np.int64)
+        chunk = self.chunk_poses()
+        parts = []
+        for start in range(0, len(poses), chunk):
+            if deadline is not None and time.perf_counter() > deadline:
+                raise TimeoutError("preparing the probe geometry")
+            sel = poses[start:start + chunk]
+            if occupancy is not None:
+                self.make_exact(self.loose_rows(sel, occupancy))
+            parts.append(_unique_rows(self.touched_many(sel)[1], self.max_res))
         if not parts:
             return np.zeros((0, 3), dtype=np.int64)
         return _unique_rows(np.concatenate(parts), self.max_res)
+
+    def sphere_centres(self, pose: int) -> list[tuple[np.ndarray, float]]:
+        """[(centre (3,) metres, inflated radius metres)] of each sphere at ``pose``."""
+        return [(self.translate + self.centre[s, pose] * self.voxel_size, float(self.rho[s, pose] * self.voxel_size))
+                for s in range(self.n_spheres)]
 
     def colliding_voxels(self, pose: int, occupancy: np.ndarray) -> np.ndarray:
         """(n, 3) int: touched voxels at ``pose`` that are SOLID in ``occupancy`` (M, M, M)."""
         v = self.touched(pose)
         return v[occupancy[v[:, 0], v[:, 1], v[:, 2]]]
+
+
+def union_rows(a: np.ndarray, b: np.ndarray, m: int) -> np.ndarray:
+    """Unique union of two (n, 3) voxel index arrays in 0..m-1."""
+    return _unique_rows(np.concatenate([a.reshape(-1, 3), b.reshape(-1, 3)]), m)
 
 
 def _unique_rows(v: np.ndarray, m: int) -> np.ndarray:

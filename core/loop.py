@@ -15,10 +15,11 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from .abstraction import Abstraction, Snapshot
-from .analysis import Counterexample, analyse, nearest_voxel
+from .analysis import Counterexample, analyse
+from .contact import Contact
 from .backend import Backend
 from .encode import EnvView, Encoding, build_model
-from .geometry import Stencil
+from .geometry import Stencil, union_rows
 from .grid import VoxelGrid
 from .model import size_of
 from .motion import PoseGraph, build_pose_graph
@@ -27,9 +28,20 @@ from .result import BackendError, CheckResult, Verdict, replay
 from .scenario import Scenario
 
 
+#: motion refinement stops when a pose's inflation is below this (metres): the hit is then UNKNOWN
+MOTION_TOLERANCE = 1e-6
+
+
+class PrepareTimeout(Exception):
+    """The time limit passed while preparing the problem (sampling, probe geometry, envelope)."""
+
+
 @dataclass
 class Problem:
-    """Everything that stays fixed across iterations: Max grid, behaviour, probe geometry."""
+    """Everything fixed before the first check: Max grid, behaviour, probe geometry.
+
+    The loop refines the motion (graph, stencil, envelope) on its own copy, so a problem can be
+    run many times."""
 
     name: str
     grid: VoxelGrid          # the Max grid
@@ -38,31 +50,47 @@ class Problem:
     envelope: np.ndarray     # (m, 3) Max-res voxels some pose may touch
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    clearance: float = 0.0
 
 
-def prepare(scenario: Scenario, grid: VoxelGrid) -> Problem:
-    """Sample the motion and build the probe geometry against the Max grid ``grid``."""
+def prepare(scenario: Scenario, grid: VoxelGrid, deadline: Optional[float] = None) -> Problem:
+    """Sample the motion and build the probe geometry against the Max grid ``grid``.
+
+    ``deadline`` (time.perf_counter seconds): :class:`PrepareTimeout` when it passes."""
     graph = build_pose_graph([(s.name, s.waypoints) for s in scenario.segments], scenario.start,
                              scenario.next, scenario.step)
     spacing = graph.max_spacing()
+    inflation = graph.inflation()
     spheres = scenario.spheres or [((0.0, 0.0, 0.0), scenario.radius)]
+    clearance = float(getattr(scenario, "clearance", 0.0))
     stencil = Stencil.build(graph.positions, grid.translate, grid.voxel_size, grid.resolution,
-                            list(spheres), spacing)
+                            list(spheres), inflation, clearance)
     warnings = list(scenario.warnings)
     lo, hi = grid.translate, grid.translate + grid.scale
     out = np.zeros(graph.n_poses, dtype=bool)
-    for (offset, _), r in zip(spheres, stencil.inflated_radii):
+    for s, (offset, r) in enumerate(spheres):
         centre = graph.positions + np.asarray(offset)
-        out |= np.any((centre - r < lo) | (centre + r > hi), axis=1)
+        reach = (r + clearance + inflation)[:, None]
+        out |= np.any((centre - reach < lo) | (centre + reach > hi), axis=1)
     if out.any():
         first = int(np.argmax(out))
         seg = graph.segment_names[int(graph.segment_of[first])]
         warnings.append(f"{int(out.sum())} poses reach outside the grid (first: pose {first} of segment "
                         f"{seg!r}); space outside the grid counts as free")
+    try:
+        envelope = stencil.envelope(occupancy=grid.occupancy, deadline=deadline)
+    except TimeoutError:
+        raise PrepareTimeout("preparing the probe geometry") from None
     radii = ", ".join(f"{r:g}" for _, r in spheres)
     notes = [f"{graph.n_poses} poses, largest spacing {spacing:.4f} m; {len(spheres)} sphere(s) of radius {radii} m, "
-             f"each inflated by {spacing / 2:.4f} m for the motion between poses"]
-    return Problem(scenario.name, grid, graph, stencil, stencil.envelope(), notes, warnings)
+             f"each inflated by half the longest step into or out of its pose (at most {spacing / 2:.4f} m) "
+             f"for the motion between poses"]
+    if clearance:
+        notes.append(f"clearance {clearance:g} m: a distance of at most this from a SOLID voxel is a violation")
+    if stencil.exact:
+        notes.append(f"{len(stencil.exact)} pose row(s) use the exact sphere test where the sub-voxel one was loose "
+                     f"against a SOLID voxel")
+    return Problem(scenario.name, grid, graph, stencil, envelope, notes, warnings, clearance)
 
 
 def load_problem(path: "str | Path", max_res: Optional[int]) -> Problem:
@@ -94,7 +122,8 @@ class Iteration:
     length: Optional[int] = None
     pose: Optional[int] = None
     hit: Optional[dict[str, Any]] = None
-    refined: list[dict[str, Any]] = field(default_factory=list)
+    refined: list[dict[str, Any]] = field(default_factory=list)   # abstract voxels split
+    motion: list[dict[str, Any]] = field(default_factory=list)    # motion / exactness refinements
     stats: dict[str, Any] = field(default_factory=dict)
 
 
@@ -107,26 +136,59 @@ class Outcome:
     real_voxel: Optional[tuple[int, int, int]] = None
     iterations: list[Iteration] = field(default_factory=list)
     refinements: int = 0
+    motion_refinements: int = 0
     seconds: float = 0.0
     abstraction: Optional[Abstraction] = None
     snapshots: list[Snapshot] = field(default_factory=list)  # unpack as (refinements, values, leaf_res)
+    graph: Optional[PoseGraph] = None      # the behaviour as refined by the loop (poses the report names)
+    stencil: Optional[Stencil] = None
+
+    @property
+    def contact(self) -> Optional[Contact]:
+        return None if self.counterexample is None else self.counterexample.contact
 
 
-def _leaf_dict(abstraction: Abstraction, leaf) -> dict[str, Any]:
+def leaf_dict(abstraction: Abstraction, leaf) -> dict[str, Any]:
     lo, hi = abstraction.box(leaf)
     return {"resolution": leaf.res, "index": list(leaf.index),
             "box": [[round(v, 6) for v in lo], [round(v, 6) for v in hi]]}
 
 
+_leaf_dict = leaf_dict  # the old private name
+
+
+def _plugin_error(kind: str, obj: Any, exc: Exception) -> Exception:
+    """An exception raised inside a plugin, as a PluginError naming the plugin (exit 4)."""
+    from . import plugins
+    origin = getattr(plugins, "origin", None)
+    who = origin(obj) if origin else f"{kind} {getattr(obj, 'name', type(obj).__name__)!r}"
+    return plugins.PluginError(f"{who} failed: {type(exc).__name__}: {exc}")
+
+
 def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding, base: int, *,
-        paper_mode: bool = False, timeout: Optional[float] = None,
+        paper_mode: bool = False, timeout: Optional[float] = None, started: Optional[float] = None,
         progress: Optional[Callable[[str, dict[str, Any]], None]] = None,
-        snapshots: bool = False) -> Outcome:
-    """Run the workflow from Base ``base`` to the Max grid of ``problem``."""
+        snapshots: bool = False, motion_tolerance: float = MOTION_TOLERANCE) -> Outcome:
+    """Run the workflow from Base ``base`` to the Max grid of ``problem``.
+
+    ``timeout`` seconds counts from ``started`` (time.perf_counter; default now), so a caller can
+    include its loading and preparation. Two refinements go through this one loop: structural (split
+    the abstract voxel a spurious counterexample hit, through the strategy) and behavioural (cut the
+    steps around a pose whose hit is only within the motion inflation, or make its sphere test exact).
+    """
     t0 = time.perf_counter()
+    start = t0 if started is None else started
     a = Abstraction(problem.grid, base)
-    out = Outcome(Verdict.UNKNOWN, abstraction=a)
+    graph, stencil, envelope = problem.graph.copy(), problem.stencil.copy(), problem.envelope
+    out = Outcome(Verdict.UNKNOWN, abstraction=a, graph=graph, stencil=stencil)
     say = progress or (lambda kind, info: None)
+
+    def timed_out() -> bool:
+        return timeout is not None and time.perf_counter() - start >= timeout
+
+    def timeout_reason(extra: str = "") -> str:
+        return (f"timeout after {timeout:g} s (the limit given; {len(out.iterations)} checks, "
+                f"{a.refinements} voxel and {out.motion_refinements} motion refinements{extra})")
 
     def snap() -> None:
         if snapshots:
@@ -134,15 +196,13 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
 
     snap()
     while True:
-        elapsed = time.perf_counter() - t0
-        if timeout is not None and elapsed >= timeout:
-            return _finish(out, t0, reason=f"timeout after {timeout:g} s ({len(out.iterations)} checks, "
-                                           f"{a.refinements} refinements)")
-        view = EnvView(a, problem.envelope)
-        model = build_model(problem.graph, problem.stencil, view, encoding, name="voxcegar")
+        if timed_out():
+            return _finish(out, t0, reason=timeout_reason())
+        view = EnvView(a, envelope)
+        model = build_model(graph, stencil, view, encoding, name="voxcegar")
         it = Iteration(len(out.iterations) + 1, a.n_leaves, _leaves_in_model(view), size_of(model), 0.0, "")
         say("check", {"iteration": it.index, "leaves": it.leaves, "backend": backend.name})
-        remaining = None if timeout is None else max(0.0, timeout - (time.perf_counter() - t0))
+        remaining = None if timeout is None else max(0.0, timeout - (time.perf_counter() - start))
         tc = time.perf_counter()
         try:
             res: CheckResult = backend.check(model, timeout=remaining,
@@ -152,6 +212,8 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             it.verdict = "error"
             out.iterations.append(it)
             return _finish(out, t0, reason=f"backend {backend.name} failed: {exc}")
+        except Exception as exc:  # a bug inside the plugin, not ours: name it
+            raise _plugin_error("backend", backend, exc) from exc
         it.seconds = time.perf_counter() - tc
         it.stats = dict(res.stats)
         it.verdict = res.verdict.value
@@ -160,46 +222,110 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             out.verdict, out.proof = Verdict.SAFE, res.proof.value  # type: ignore[union-attr]
             return _finish(out, t0)
         if res.verdict is Verdict.UNKNOWN:
-            if timeout is not None and time.perf_counter() - t0 >= timeout:
-                return _finish(out, t0, reason=f"timeout after {timeout:g} s ({len(out.iterations)} checks, "
-                                               f"{a.refinements} refinements; last check: {res.reason})")
+            if timed_out():
+                return _finish(out, t0, reason=timeout_reason(f"; last check: {res.reason}"))
             return _finish(out, t0, reason=res.reason)
         try:
             trace = replay(model, res.trace)  # type: ignore[arg-type]
         except BackendError as exc:
             return _finish(out, t0, reason=f"backend {backend.name} gave a counterexample that does not "
                                            f"replay on the model: {exc}")
-        cex = analyse(model, trace, problem.graph, problem.stencil, a)
+        cex = analyse(model, trace, graph, stencil, a)
         out.counterexample = cex
-        it.length, it.pose, it.hit = cex.length, cex.pose, _leaf_dict(a, cex.leaf)
+        it.length, it.pose, it.hit = cex.length, cex.pose, leaf_dict(a, cex.leaf)
         say("counterexample", {"iteration": it.index, "length": cex.length, "pose": cex.pose})
         if not a.value(cex.leaf):  # the model said SOLID: encoding and abstraction disagree
             return _finish(out, t0, reason=f"internal error: hit leaf {cex.leaf} is FREE in the abstraction")
-        if cex.leaf.res == a.max_res and not cex.real:  # impossible unless model and geometry disagree
-            return _finish(out, t0, reason=f"internal error: the hit Max-res voxel {cex.probe_voxel} is not a "
-                                           f"collision of pose {cex.pose} in the Max grid")
-        if cex.leaf.res == a.max_res or (cex.real and not paper_mode):
+        at_max = cex.leaf.res == a.max_res
+        if at_max and not a.grid.occupancy[cex.probe_voxel]:  # impossible unless model and grid disagree
+            return _finish(out, t0, reason=f"internal error: the hit Max-res voxel {cex.probe_voxel} is FREE "
+                                           f"in the Max grid")
+        if cex.real and (at_max or not paper_mode):
             out.verdict = Verdict.UNSAFE
-            out.real_voxel = nearest_voxel(cex, problem.graph, a)
+            out.real_voxel = cex.contact.voxel  # type: ignore[union-attr]
             return _finish(out, t0)
-        plan = refiner.plan(RefineContext(a, cex, problem.stencil))
-        if plan.real:
-            if cex.real:
+        if not at_max:
+            try:
+                plan = refiner.plan(RefineContext(a, cex, stencil))
+            except Exception as exc:
+                raise _plugin_error("strategy", refiner, exc) from exc
+            if not plan.real:
+                if not plan.leaves:
+                    return _finish(out, t0, reason=f"strategy {refiner.name!r} returned an empty refinement plan "
+                                                   f"for a spurious counterexample (pose {cex.pose}, hit "
+                                                   f"{cex.leaf.res}:{cex.leaf.index})")
+                for leaf in plan.leaves:
+                    if not a.is_leaf(leaf):
+                        return _finish(out, t0, reason=f"strategy {refiner.name!r} asked to split {leaf}, "
+                                                       f"not a leaf")
+                    a.refine(leaf)
+                    it.refined.append(leaf_dict(a, leaf))
+                out.refinements = a.refinements
+                snap()
+                continue
+            if cex.real:  # paper mode: the strategy proved the hit cannot be refined away
                 out.verdict = Verdict.UNSAFE
-                out.real_voxel = nearest_voxel(cex, problem.graph, a)
+                out.real_voxel = cex.contact.voxel  # type: ignore[union-attr]
                 return _finish(out, t0)
-            return _finish(out, t0, reason=f"strategy {refiner.name} declared a spurious counterexample "
-                                           f"real ({plan.why})")
-        for leaf in plan.leaves:
-            if not a.is_leaf(leaf):
-                return _finish(out, t0, reason=f"strategy {refiner.name} asked to split {leaf}, not a leaf")
-            a.refine(leaf)
-            it.refined.append(_leaf_dict(a, leaf))
-        out.refinements = a.refinements
-        if snapshots:
-            snap()
+        # a SOLID Max voxel is hit, but the exact robot does not touch it: refine the motion
+        why = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
+        if isinstance(why, str):
+            return _finish(out, t0, reason=why)
+        envelope = why
+        out.motion_refinements += sum(1 for m in it.motion if m["kind"] == "motion")
 
 
+def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
+                   cex: Counterexample, it: Iteration, tolerance: float) -> "np.ndarray | str":
+    """Behavioural refinement at the counterexample's pose; the new envelope, or why it cannot go on.
+
+    If the sphere row's sub-voxel test was loose for the hit voxel, the pose's rows become exact;
+    else the steps into and out of the pose are cut in half (its inflation halves)."""
+    g = problem.grid
+    p, s = cex.pose, cex.sphere
+    occ = g.occupancy
+    loose = stencil.loose_rows(np.array([p]), occ)
+    if loose:
+        stencil.make_exact(loose)
+        it.motion.append({"kind": "exact", "pose": p, "rows": len(loose)})
+        return envelope  # exact rows touch fewer voxels: the envelope stays a cover
+    h = graph.inflation()
+    gap = _miss_distance(graph, stencil, g, p, cex.probe_voxel)
+    seg = graph.segment_names[int(graph.segment_of[p])]
+    if h[p] <= tolerance:
+        return (f"within {max(gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} (Max-res voxel "
+                f"{list(cex.probe_voxel)}); the motion steps there are below {tolerance:g} m after "
+                f"motion refinement, so neither contact nor clearance could be shown")
+    n_before = graph.n_poses
+    new = graph.split_around(p)
+    h2 = graph.inflation()
+    stencil.add_poses(graph.positions[n_before:], h2[n_before:])
+    changed = np.flatnonzero(h2[:n_before] != h[:n_before])
+    if len(changed):
+        stencil.set_inflation(changed, h2[changed])
+        stencil.make_exact(stencil.loose_rows(changed, occ))  # a smaller radius can make a row loose
+    it.motion.append({"kind": "motion", "pose": p, "segment": seg, "inflation": [round(float(h[p]), 9),
+                      round(float(h2[p]), 9)], "poses_added": len(new), "miss_distance": round(float(gap), 9)})
+    # the old envelope stays a cover of the old poses (their inflation only shrank); add the new poses'
+    more = stencil.envelope(np.array(new), occupancy=occ)
+    return union_rows(envelope, more, g.resolution)
+
+
+def _miss_distance(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, pose: int, voxel: tuple[int, int, int]) -> float:
+    """How far (metres) the exact robot stays from ``voxel`` on the steps into and out of ``pose``,
+    beyond radius + clearance (the smallest over the spheres and those steps)."""
+    from .contact import segment_box_distance
+    lo = g.translate + np.asarray(voxel) * g.voxel_size
+    hi = lo + g.voxel_size
+    ends = [q for q in graph.successors[pose]] + [q for q, succ in enumerate(graph.successors) if pose in succ]
+    best = np.inf
+    for off, r in zip(stencil.offsets_m, stencil.radii):
+        a = graph.positions[pose] + np.asarray(off)
+        for q in ends or [pose]:
+            b = graph.positions[q] + np.asarray(off)
+            d, _ = segment_box_distance(a, 0.5 * (a + b), lo[None], hi[None])
+            best = min(best, float(d[0]) - r - stencil.clearance)
+    return best
 def _leaves_in_model(view: EnvView) -> int:
     return len(view.envelope_leaves())
 

@@ -24,7 +24,10 @@ def count_poses(waypoints: np.ndarray, step: float) -> int:
     """How many poses :func:`sample_polyline` makes, without making them."""
     w = np.asarray(waypoints, dtype=float)
     lengths = np.linalg.norm(np.diff(w, axis=0), axis=1)
-    return 1 + int(sum(max(1, int(np.ceil(l / step - 1e-9))) for l in lengths if l > 0))
+    # in floats: a tiny step gives a huge (even infinite) count, which must compare, not overflow
+    with np.errstate(over="ignore", divide="ignore"):
+        n = 1.0 + sum(max(1.0, float(np.ceil(l / step - 1e-9))) for l in lengths if l > 0)
+    return int(n) if n <= 2**62 else 2**62
 
 
 def sample_polyline(waypoints: np.ndarray, step: float) -> np.ndarray:
@@ -71,6 +74,55 @@ class PoseGraph:
         gaps = [np.linalg.norm(self.positions[s] - self.positions[p])
                 for p, succ in enumerate(self.successors) for s in succ]
         return float(max(gaps, default=0.0))
+
+    def inflation(self) -> np.ndarray:
+        """(P,) metres: half the longest step into or out of each pose.
+
+        Every point of a step p -> q is within |q - p| / 2 of p or of q, so a sphere inflated by
+        this much at every pose covers the whole motion (docs/geometry.md)."""
+        h = np.zeros(self.n_poses)
+        for p, succ in enumerate(self.successors):
+            for q in succ:
+                half = 0.5 * float(np.linalg.norm(self.positions[q] - self.positions[p]))
+                h[p] = max(h[p], half)
+                h[q] = max(h[q], half)
+        return h
+
+    def split_around(self, pose: int) -> list[int]:
+        """Motion refinement: cut every step into or out of ``pose`` at its midpoint, in place.
+
+        The new poses get the next free ids (existing ids never change); a midpoint belongs to the
+        segment of the step's target pose. Returns the ids of the new poses."""
+        new: list[int] = []
+        pos = [self.positions]
+        seg = [self.segment_of]
+        succ = self.successors
+        n = self.n_poses
+
+        def midpoint(p: int, q: int) -> int:
+            nonlocal n
+            pos.append(0.5 * (self.positions[p] + self.positions[q])[None, :])
+            seg.append(np.array([self.segment_of[q]]))
+            succ.append((q,))
+            new.append(n)
+            n += 1
+            return n - 1
+
+        for p in range(len(succ)):
+            if p == pose:
+                continue
+            if pose in succ[p] and p < self.n_poses:
+                if np.any(self.positions[p] != self.positions[pose]):
+                    succ[p] = tuple(midpoint(p, pose) if q == pose else q for q in succ[p])
+        succ[pose] = tuple(midpoint(pose, q) if q != pose and np.any(self.positions[q] != self.positions[pose])
+                           else q for q in succ[pose])
+        self.positions = np.concatenate(pos)
+        self.segment_of = np.concatenate(seg)
+        return new
+
+    def copy(self) -> "PoseGraph":
+        return PoseGraph(self.positions.copy(), self.segment_of.copy(), list(self.segment_names),
+                         list(self.successors), self.start)
 
     def depths(self) -> np.ndarray:
         """(P,) int: breadth-first distance from the start (-1 where unreachable)."""

@@ -21,6 +21,9 @@ import numpy as np
 
 # A successor must start where its predecessor ends, to this tolerance (metres).
 CONTINUITY_TOL = 1e-6
+# Lengths and coordinates beyond this (metres) are refused: a robot cell is not 1000 km wide, and
+# larger values would overflow the voxel arithmetic instead of failing clearly.
+MAX_LENGTH = 1e6
 
 VERIFY_DEFAULTS: dict[str, Any] = {
     "base": 4, "max": None, "backend": "explicit", "refine": "single", "encoding": None, "timeout": None,
@@ -119,6 +122,8 @@ class Scenario:
     warnings: list[str] = field(default_factory=list)
     #: the gripper as spheres: (offset from the pose, metres; radius, metres); ``radius`` is the largest
     spheres: list[tuple[tuple[float, float, float], float]] = field(default_factory=list)
+    #: metres the robot must keep from every SOLID voxel (0: no contact)
+    clearance: float = 0.0
 
     def segment(self, name: str) -> Segment:
         """The segment called ``name`` (KeyError if none)."""
@@ -168,6 +173,23 @@ class _Checker:
         if x <= 0:
             raise self.fail(key, value, "must be positive")
         return x
+
+    def length(self, value: Any, key: str, zero: bool = False) -> float:
+        """A length in metres: positive (or >= 0 with ``zero``) and at most MAX_LENGTH."""
+        x = self.number(value, key)
+        if x < 0 or (x == 0 and not zero):
+            raise self.fail(key, value, "must be positive" if not zero else "must not be negative")
+        if x > MAX_LENGTH:
+            raise self.fail(key, value, f"must be at most {MAX_LENGTH:g} m")
+        return x
+
+    def coordinate(self, value: Any, key: str) -> tuple[float, float, float]:
+        """A point in metres, each coordinate within +-MAX_LENGTH."""
+        p = self.point(value, key)
+        for i, x in enumerate(p):
+            if abs(x) > MAX_LENGTH:
+                raise self.fail(f"{key}[{i}]", x, f"must be within +-{MAX_LENGTH:g} m")
+        return p
 
     def integer(self, value: Any, key: str) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -232,11 +254,11 @@ def load_scenario(path: str | Path) -> Scenario:
 
     environment = _environment(c, c.required(doc, "", "environment"), p.parent, warnings)
 
-    spheres = _robot(c, c.required(doc, "", "robot"))
+    spheres, clearance = _robot(c, c.required(doc, "", "robot"))
     radius = max(r for _, r in spheres)
 
     motion = c.table(c.required(doc, "", "motion"), "motion", ("step", "segment"))
-    step = c.positive(c.required(motion, "motion", "step"), "motion.step")
+    step = c.length(c.required(motion, "motion", "step"), "motion.step")
     segments = _segments(c, c.required(motion, "motion", "segment"))
 
     start, nxt = _behaviour(c, doc.get("behaviour", _MISSING), segments)
@@ -246,18 +268,24 @@ def load_scenario(path: str | Path) -> Scenario:
     verify = _verify(c, doc.get("verify", {}))
     return Scenario(path=p, name=name, environment=environment, radius=radius, step=step,
                     segments=segments, start=start, next=nxt, verify=verify, warnings=warnings,
-                    spheres=spheres)
+                    spheres=spheres, clearance=clearance)
 
 
-def _robot(c: _Checker, value: Any) -> list[tuple[tuple[float, float, float], float]]:
-    """The gripper: one sphere (``radius``) or several (``spheres``), as (offset from the pose, radius)."""
-    robot = c.table(value, "robot", ("radius", "spheres"))
+def _robot(c: _Checker, value: Any) -> tuple[list[tuple[tuple[float, float, float], float]], float]:
+    """The gripper: one sphere (``radius``) or several (``spheres``), as (offset from the pose, radius);
+    and the clearance (metres, default 0)."""
+    robot = c.table(value, "robot", ("radius", "spheres", "clearance"))
+    clearance = c.length(robot["clearance"], "robot.clearance", zero=True) if "clearance" in robot else 0.0
+    return _spheres(c, robot), clearance
+
+
+def _spheres(c: _Checker, robot: dict) -> list[tuple[tuple[float, float, float], float]]:
     if "radius" not in robot and "spheres" not in robot:
         raise c.fail("robot.radius", _MISSING, "missing (required): give radius (one sphere) or spheres (several)")
     if "radius" in robot and "spheres" in robot:
         raise c.fail("robot", _MISSING, "give radius (one sphere) or spheres (several), not both")
     if "radius" in robot:
-        return [((0.0, 0.0, 0.0), c.positive(robot["radius"], "robot.radius"))]
+        return [((0.0, 0.0, 0.0), c.length(robot["radius"], "robot.radius"))]
     items = c.list_(robot["spheres"], "robot.spheres")
     if not items:
         raise c.fail("robot.spheres", items, "needs at least one sphere")
@@ -265,8 +293,8 @@ def _robot(c: _Checker, value: Any) -> list[tuple[tuple[float, float, float], fl
     for i, sp in enumerate(items):
         key = f"robot.spheres[{i}]"
         sp = c.table(sp, key, ("offset", "radius"))
-        offset = c.point(c.required(sp, key, "offset"), f"{key}.offset")
-        out.append((offset, c.positive(c.required(sp, key, "radius"), f"{key}.radius")))
+        offset = c.coordinate(c.required(sp, key, "offset"), f"{key}.offset")
+        out.append((offset, c.length(c.required(sp, key, "radius"), f"{key}.radius")))
     return out
 
 
@@ -288,23 +316,23 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
         path = _env_path(c, env[kind], f"environment.{kind}", base_dir)
         if kind == "binvox":
             return Environment(kind=kind, path=path)
-        translate = c.point(c.required(env, "environment", "translate"), "environment.translate")
-        voxel_size = c.positive(c.required(env, "environment", "voxel_size"), "environment.voxel_size")
+        translate = c.coordinate(c.required(env, "environment", "translate"), "environment.translate")
+        voxel_size = c.length(c.required(env, "environment", "voxel_size"), "environment.voxel_size")
         return Environment(kind=kind, path=path, translate=translate, voxel_size=voxel_size)
     if kind == "mesh":
         return _mesh_environment(c, env, base_dir)
 
     bounds = c.table(c.required(env, "environment", "bounds"), "environment.bounds", ("min", "size"))
-    bmin = c.point(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
-    bsize = c.positive(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
+    bmin = c.coordinate(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
+    bsize = c.length(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
     resolution = c.pow2(c.required(env, "environment", "resolution"), "environment.resolution")
     boxes: list[tuple[tuple, tuple]] = []
     names: list[str | None] = []
     for i, b in enumerate(c.list_(env["boxes"], "environment.boxes")):
         key = f"environment.boxes[{i}]"
         c.table(b, key, ("min", "max", "name"))
-        lo = c.point(c.required(b, key, "min"), f"{key}.min")
-        hi = c.point(c.required(b, key, "max"), f"{key}.max")
+        lo = c.coordinate(c.required(b, key, "min"), f"{key}.min")
+        hi = c.coordinate(c.required(b, key, "max"), f"{key}.max")
         for axis in range(3):
             if lo[axis] > hi[axis]:
                 raise c.fail(f"{key}.min", list(lo), f"min > max on axis {'xyz'[axis]} (max is {list(hi)})")
@@ -331,8 +359,8 @@ def _mesh_environment(c: _Checker, env: dict, base_dir: Path) -> Environment:
     bmin = bsize = None
     if "bounds" in env:
         bounds = c.table(env["bounds"], "environment.bounds", ("min", "size"))
-        bmin = c.point(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
-        bsize = c.positive(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
+        bmin = c.coordinate(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
+        bsize = c.length(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
     elif resolution < 4:
         raise c.fail("environment.resolution", resolution,
                      "must be at least 4 without environment.bounds (the default cube is padded by one voxel)")
@@ -371,7 +399,7 @@ def _segments(c: _Checker, value: Any) -> list[Segment]:
         wps = c.list_(c.required(item, key, "waypoints"), f"{key}.waypoints")
         if len(wps) < 2:
             raise c.fail(f"{key}.waypoints", wps, "a polyline needs at least two points")
-        pts = [c.point(w, f"{key}.waypoints[{j}]") for j, w in enumerate(wps)]
+        pts = [c.coordinate(w, f"{key}.waypoints[{j}]") for j, w in enumerate(wps)]
         segments.append(Segment(name=name, waypoints=np.array(pts, dtype=float).reshape(-1, 3)))
     return segments
 
