@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from conftest import EXAMPLES
+from conftest import EXAMPLES, missing
 from voxcegar.core import plugins
 from voxcegar.core.result import Verdict
 from workflow import verify
@@ -46,25 +46,24 @@ def _uninstall() -> None:
 
 
 @pytest.fixture
-def installed(monkeypatch):
+def installed(entry_points):
     """pip-install the example (offline when the environment can build it; else pip builds it in isolation,
-    fetching setuptools from the configured index), reload the plugin manager's entry points, and undo both."""
+    fetching setuptools from the configured index), let the plugin manager load entry points again (conftest
+    turns them off for every other test), and undo both. No network: a skip, a failure under CI."""
     _uninstall()  # a leftover from an interrupted run
     args = ["install", "--no-deps", "--no-input", str(PKG)]
     p = _pip(*args[:1], "--no-build-isolation", *args[1:]) if _can_build_offline() else _pip(*args)
     if p.returncode != 0:
         tail = "\n".join((p.stdout + p.stderr).strip().splitlines()[-15:])
         if any(n in tail for n in NETWORK):
-            pytest.skip(f"pip could not fetch the build backend for {DIST}: {tail.splitlines()[-1]}")
+            missing(f"pip could not fetch the build backend for {DIST}: {tail.splitlines()[-1]}")
         pytest.fail(f"pip install {PKG} failed:\n{tail}")
     importlib.invalidate_caches()
-    monkeypatch.delenv("VOXCEGAR_PLUGINS", raising=False)
-    monkeypatch.setattr(plugins, "_loaded", False)  # load_plugins() reads the entry points again
+    entry_points()  # every installed entry point, read again at the next lookup
     try:
         yield
     finally:
-        if plugins.pm.get_plugin(NAME) is not None:
-            plugins.pm.unregister(name=NAME)
+        plugins.reset()
         _uninstall()
 
 
@@ -83,6 +82,8 @@ def test_installed_plugin_is_discovered_and_runs_the_loop(installed):
     assert cls.__module__ == MODULE
     assert plugins.pm.get_plugin(NAME) is sys.modules[MODULE]  # registered under its entry-point name
     assert any(dist.metadata["Name"] == DIST for _plugin, dist in plugins.pm.list_plugin_distinfo())
+    version = importlib.metadata.version(DIST)
+    assert plugins.origin(cls) == f"strategy {NAME!r} from {DIST} {version}"
 
     ref = verify(COLLISION, base=4, max_res=128)
     o = verify(COLLISION, base=4, max_res=128, refine=NAME)
