@@ -15,13 +15,27 @@ from typing import Any, Optional
 
 import numpy as np
 
-from voxcegar.core.backend import Backend
+from voxcegar.core.backend import Backend, ModelNotSupported
 from voxcegar.core.hookspecs import hookimpl
-from voxcegar.core.model import Model, evaluate, reads
+from voxcegar.core.model import Bounds, Model, evaluate, reads
 from voxcegar.core.result import CheckResult, ProgressFn, Proof, Trace, Verdict
 
 # elements evaluated at once: bounds memory of the broadcast (states x inputs) arrays
 _CHUNK = 1 << 20
+
+
+def _check_int64(model: Model) -> None:
+    """Refuse a model some subexpression of which could overflow numpy's int64."""
+    b = Bounds(model)
+    for e in (list(model.defines.values()) + list(model.invariants.values())
+              + [o for opts in list(model.init.values()) + list(model.next.values()) for o in opts]):
+        b(e)
+    limit = 1 << 62
+    for lo, hi in list(b.memo.values()) + [t.span() for t in list(model.state.values())
+                                           + list(model.inputs.values())]:
+        if lo < -limit or hi > limit:
+            raise ModelNotSupported(f"explicit: a value in {lo}..{hi} does not fit "
+                                    "its 64-bit arithmetic")
 
 
 def _domain(t: Any) -> np.ndarray:
@@ -112,15 +126,19 @@ class ExplicitBackend(Backend):
         t0 = time.perf_counter()
         model.validate()
         svars = list(model.state)
-        doms = [_domain(model.state[v]) for v in svars]
-        lo = np.array([int(d[0]) for d in doms], dtype=np.int64)
-        radix = np.array([len(d) for d in doms], dtype=np.int64)
+        _check_int64(model)
+        spans = [model.state[v].span() for v in svars]  # not the domains: a range may be huge
+        total = 1
+        for a, b in spans:
+            total *= b - a + 1
+        if total >= 1 << 62:
+            raise ModelNotSupported(f"explicit: a state space of {total} values does not "
+                                    "fit its 64-bit state keys")
+        lo = np.array([a for a, _ in spans], dtype=np.int64)
+        radix = np.array([b - a + 1 for a, b in spans], dtype=np.int64)
         stride = np.ones(len(svars), dtype=np.int64)
         for i in range(len(svars) - 2, -1, -1):
             stride[i] = stride[i + 1] * radix[i + 1]
-        total = int(np.prod(radix.astype(object)))
-        if total >= 1 << 62:
-            return self._unknown(f"state space of {total} values does not fit 64-bit keys", t0, 0)
 
         def encode(cols: dict[str, np.ndarray]) -> np.ndarray:
             key = np.zeros(len(next(iter(cols.values()))), dtype=np.int64)
@@ -253,7 +271,7 @@ class ExplicitBackend(Backend):
         steps = []
         for j, k in enumerate(states):
             vals = {v: int(c[0]) for v, c in decode(np.array([k], dtype=np.int64)).items()}
-            inputs = {n: int(_domain(model.inputs[n])[0]) for n in model.inputs}
+            inputs = {n: model.inputs[n].span()[0] for n in model.inputs}
             if j < len(via):
                 inputs.update({n: int(nxt_grid.cols[n][via[j]]) for n in nxt_grid.names})
             else:

@@ -175,9 +175,12 @@ class _SmvBackend(Backend):
         if res.trace is None:
             raise BackendError(f"{self.product}: a false result without a trace\n{run.tail()}")
         try:
-            raw = to_trace(res.trace, model, em.state, em.inputs, next(iter(model.invariants)))
+            raw = to_trace(res.trace, em.model or model, em.state, em.inputs, next(iter(model.invariants)))
         except TraceParseError as exc:
             raise BackendError(f"{self.product}: unreadable trace ({exc})\n{run.tail()}") from None
+        for step in raw.steps:  # shifted variables (smv_fit): back to the IR's values
+            for n, off in em.offsets.items():
+                step[n] += off
         last = {k: v for k, v in raw.steps[-1].items()}
         env = {k: np.int64(v) for k, v in last.items()}
         violated = [n for n, e in model.invariants.items() if not bool(evaluate(e, env, model))]

@@ -43,6 +43,8 @@ from typing import Optional
 from voxcegar.core.model import (ARITH_OPS, And, Binary, BoolType, Case, Const, EnumType,
                                  Expr, Ite, IntType, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate)
 
+from .smv_fit import LIMIT, fit_model
+
 #: most terms in one ``&``/``|`` group, branches in one ``case``, runs in one lookup node
 CHUNK = 64
 LOOKUP_FANOUT = 16
@@ -62,6 +64,8 @@ class Emitted:
     invariants: dict[str, str]         # SMV property name -> IR invariant
     range_checks: dict[str, tuple[str, int]] = field(default_factory=dict)  # r_k -> (IR var, option)
     helpers: int = 0
+    model: Optional[Model] = None      # the model written: ``fit_model`` of the input (often the same)
+    offsets: dict[str, int] = field(default_factory=dict)  # IR name -> value written = value - offset
 
     @property
     def names(self) -> dict[str, str]:
@@ -275,13 +279,16 @@ class _Emitter:
         return f"(case {body}TRUE : {parts[-1][1]}; esac)"
 
 
-def _type_text(t: object) -> str:
+def _type_text(t: object, state: bool = False) -> str:
+    """The SMV type. A state variable with a single value gets a second one (NuSMV stores a
+    single-value variable as a constant and then refuses its assignments); its init and its
+    guarded next only ever give the IR value, so the extra value is never reached."""
     if isinstance(t, BoolType):
         return "boolean"
-    if isinstance(t, IntType):
-        return f"{t.lo}..{t.hi}"
-    assert isinstance(t, EnumType)
-    return f"0..{len(t.values) - 1}"
+    lo, hi = t.span()  # type: ignore[attr-defined]
+    if state and lo == hi:
+        lo, hi = (lo, hi + 1) if hi < LIMIT else (lo - 1, hi)
+    return f"{lo}..{hi}"
 
 
 def _range(t: object) -> Optional[tuple[int, int]]:
@@ -293,8 +300,11 @@ def _range(t: object) -> Optional[tuple[int, int]]:
 
 
 def emit(model: Model) -> Emitted:
-    """The SMV text of ``model`` (validated first) and its name maps."""
+    """The SMV text of ``model`` (validated first, then fitted into NuSMV's 32-bit integers by
+    :func:`~.smv_fit.fit_model`, which may raise ModelNotSupported) and its name maps."""
     model.validate()
+    fitted = fit_model(model)
+    model = fitted.model
     if sys.getrecursionlimit() < 20000:
         sys.setrecursionlimit(20000)  # deep expression trees (the emitter recurses on them)
     em = _Emitter(model)
@@ -306,7 +316,7 @@ def emit(model: Model) -> Emitted:
     input_map = {"i_" + n: n for n in model.inputs}
     w("VAR\n")
     for n, t in model.state.items():
-        w(f"  v_{n} : {_type_text(t)};\n")
+        w(f"  v_{n} : {_type_text(t, state=True)};\n")
     for n, t in model.inputs.items():
         w(f"  i_{n} : {_type_text(t)};\n")
 
@@ -371,4 +381,5 @@ def emit(model: Model) -> Emitted:
                 w(f"  {name} := {text};\n")
         w(f"INVARSPEC NAME q_all := ({' & '.join(terms)});\n")
     return Emitted(text=out.getvalue(), property=prop, state=state_map, inputs=input_map,
-                   invariants=inv_map, range_checks=range_checks, helpers=len(em.helpers))
+                   invariants=inv_map, range_checks=range_checks, helpers=len(em.helpers), model=model,
+                   offsets=fitted.offsets)

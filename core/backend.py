@@ -10,7 +10,11 @@ from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Optional
 
 from .model import Model
-from .result import CheckResult, ProgressFn
+from .result import BackendError, CheckResult, ProgressFn
+
+
+class ModelNotSupported(BackendError):
+    """The backend cannot represent this model (a capability limit the message names); never a verdict."""
 
 
 class Backend(ABC):

@@ -120,3 +120,88 @@ def input_driven_next_unsafe() -> Model:
 
 
 CORPUS.append(("input_driven_next_unsafe", input_driven_next_unsafe, Verdict.UNSAFE, 4))
+
+
+# ------------------------------------------------ edge cases of representation (issue 8)
+# Single-valued variables (NuSMV stores one as a constant), and values at and beyond 2**31
+# (NuSMV 2.5.4 integers are 32-bit). A backend may refuse a model only where REFUSALS says so,
+# and only with ModelNotSupported (a capability message, never a verdict).
+
+BIG = 3 * 10**9
+
+
+def single_valued_unsafe() -> Model:
+    # p is always 3 (range 3..3); x counts 0..5; x + p = 6 first at x = 3, step 3 -> length 4
+    return Model("single_valued_unsafe", {"p": IntType(3, 3), "x": IntType(0, 5)},
+                 init={"p": (Const(3),), "x": (Const(0),)},
+                 next={"p": (p,), "x": (Ite(x.lt(5), x + 1, x),)},
+                 invariants={"not_six": (x + p).ne(6)})
+
+
+def single_state_safe() -> Model:
+    # one state (s = 0, range 0..0, an enum with one value beside it): s = 0 holds forever
+    m = Var("m")
+    return Model("single_state_safe", {"s": IntType(0, 0), "m": EnumType(("only",))},
+                 init={"s": (Const(0),), "m": (Const(0),)}, next={"s": (Var("s"),), "m": (m,)},
+                 invariants={"zero": (Var("s") + m).eq(0)})
+
+
+def single_state_input_unsafe() -> Model:
+    # one state s = 7 (range 7..7); the input d in 0..3 reaches s + d = 10 at once -> length 1
+    s = Var("s")
+    return Model("single_state_input_unsafe", {"s": IntType(7, 7)}, inputs={"d": IntType(0, 3)},
+                 init={"s": (Const(7),)}, next={"s": (Const(7),)},
+                 invariants={"not_ten": (s + d).ne(10)})
+
+
+def big_lookup_unsafe() -> Model:
+    # p = 0, 1, 2, ... 5 then stays; val = table[p]: 0, 2**31 - 1, 2**31, 3e9, -3e9, 5.
+    # val > -2e9 first fails at p = 4 (val = -3e9), step 4 -> length 5 (2**31 and 3e9 pass)
+    table = (0, 2**31 - 1, 2**31, BIG, -BIG, 5)
+    return Model("big_lookup_unsafe", {"p": IntType(0, 5)}, defines={"val": Lookup(table, p, -BIG)},
+                 init={"p": (Const(0),)}, next={"p": (Ite(p.lt(5), p + 1, p),)},
+                 invariants={"above": Var("val").gt(-2 * 10**9)})
+
+
+def big_lookup_safe() -> Model:
+    # p cycles 0..4; val + p is 2**31, -2**31 + 1, BIG + 2, -BIG + 3, 11: never 12
+    table = (2**31, -2**31, BIG, -BIG, 7)
+    return Model("big_lookup_safe", {"p": IntType(0, 4)}, defines={"val": Lookup(table, p, BIG)},
+                 init={"p": (Const(0),)}, next={"p": (Case(((p.eq(4), Const(0)),), p + 1),)},
+                 invariants={"not_twelve": (Var("val") + p).ne(12)})
+
+
+def scaled_unsafe() -> Model:
+    # x counts 0..5; x * 1e9 < 3.5e9 first fails at x = 4 -> length 5 (4e9 and 5e9 exceed 2**31)
+    return Model("scaled_unsafe", {"x": IntType(0, 5)}, init={"x": (Const(0),)},
+                 next={"x": (Ite(x.lt(5), x + 1, x),)},
+                 invariants={"small": (x * 10**9).lt(3_500_000_000)})
+
+
+def shifted_range_unsafe() -> Model:
+    # x counts BIG .. BIG + 10 (a range far beyond 2**31, 11 values): x = BIG + 6 at step 6 -> length 7
+    return Model("shifted_range_unsafe", {"x": IntType(BIG, BIG + 10)}, init={"x": (Const(BIG),)},
+                 next={"x": (Ite(x.lt(BIG + 10), x + 1, x),)},
+                 invariants={"not_six": x.ne(BIG + 6)})
+
+
+def huge_range_unsafe() -> Model:
+    # x in -2**40..2**40, from -2**40 in steps of 2**35 (65 values reachable): 0 at step 32 -> length 33
+    return Model("huge_range_unsafe", {"x": IntType(-2**40, 2**40)}, init={"x": (Const(-2**40),)},
+                 next={"x": (Ite(x.lt(2**40), x + 2**35, x),)},
+                 invariants={"nonzero": x.ne(0)})
+
+
+CORPUS += [
+    ("single_valued_unsafe", single_valued_unsafe, Verdict.UNSAFE, 4),
+    ("single_state_safe", single_state_safe, Verdict.SAFE, None),
+    ("single_state_input_unsafe", single_state_input_unsafe, Verdict.UNSAFE, 1),
+    ("big_lookup_unsafe", big_lookup_unsafe, Verdict.UNSAFE, 5),
+    ("big_lookup_safe", big_lookup_safe, Verdict.SAFE, None),
+    ("scaled_unsafe", scaled_unsafe, Verdict.UNSAFE, 5),
+    ("shifted_range_unsafe", shifted_range_unsafe, Verdict.UNSAFE, 7),
+    ("huge_range_unsafe", huge_range_unsafe, Verdict.UNSAFE, 33),
+]
+
+#: model -> backends that may refuse it (ModelNotSupported): 2**41 values do not shift into 32 bits
+REFUSALS = {"huge_range_unsafe": {"nusmv", "nuxmv"}}

@@ -2,8 +2,9 @@
 
 import pytest
 
-from corpus import CORPUS
+from corpus import CORPUS, REFUSALS
 from conftest import backend_names, require_backend
+from voxcegar.core.backend import ModelNotSupported
 from voxcegar.core.result import Verdict, replay
 
 
@@ -12,6 +13,11 @@ from voxcegar.core.result import Verdict, replay
 def test_corpus(backend, name, build, verdict, length):
     cls = require_backend(backend)
     model = build().validate()
+    if backend in REFUSALS.get(name, ()):
+        # a model this backend cannot represent: refused with the reason, never a verdict
+        with pytest.raises(ModelNotSupported, match=r"\d"):
+            cls().check(model, timeout=60)
+        return
     res = cls().check(model, timeout=60)
     assert res.verdict is verdict, res.reason
     if verdict is Verdict.UNSAFE:

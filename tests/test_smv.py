@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from conftest import require_backend
-from corpus import CORPUS, counter_safe, counter_unsafe, input_unsafe, two_invariants_unsafe
+from corpus import CORPUS, REFUSALS, counter_safe, counter_unsafe, input_unsafe, two_invariants_unsafe
 from voxcegar.backends import nusmv_install, smv_emit
 from voxcegar.backends.explicit import ExplicitBackend
 from voxcegar.backends.smv import NuSMVBackend, NuXmvBackend, binary_version
@@ -69,8 +69,11 @@ def _hostile(model: Model) -> Model:
     return model
 
 
+EMITTABLE = [c for c in CORPUS if "nusmv" not in REFUSALS.get(c[0], ())]
+
+
 def test_hostile_meta_never_emitted():
-    for _, build, _, _ in CORPUS:
+    for _, build, _, _ in EMITTABLE:
         text = emit(_hostile(build())).text
         for s in HOSTILE:
             assert s not in text
@@ -105,7 +108,7 @@ def _check_cases(text: str) -> None:
 
 
 def test_text_shape_corpus():
-    for _, build, _, _ in CORPUS:
+    for _, build, _, _ in EMITTABLE:
         em = emit(build())
         _check_cases(em.text)
         names = re.findall(r"^\s+([A-Za-z_][A-Za-z0-9_]*) (?::|:=)", em.text, re.M)
