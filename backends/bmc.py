@@ -52,8 +52,6 @@ from voxcegar.core.model import (And, Binary, Bounds, BoolType, Case, Const, Exp
 from voxcegar.core.result import (BackendError, CheckResult, ProgressFn, Proof, Trace, Verdict,
                                   replay)
 
-_BOOL_TRUE = ("1", "true", "yes", "on")
-_BOOL_FALSE = ("0", "false", "no", "off")
 
 
 # ---------------------------------------------------------------- solvers
@@ -419,19 +417,11 @@ class BmcBackend(Backend):
         "induction": (bool, True, "run k-induction step checks (with the simple-path constraint)"),
         "threshold": (bool, True, "prove by a completeness threshold when the state space is small"),
         "threshold_states": (int, 1_000_000, "explore the state graph for the threshold up to this many states"),
-        "search": (str, "linear", "depth order: linear (0, 1, 2, ...) or doubling (1, 3, 7, ... then bisect)"),
+        "search": (("linear", "doubling"), "linear", "depth order: linear (0, 1, 2, ...) or doubling (1, 3, 7, ... then bisect)"),
     }
 
     def __init__(self, **opts: Any) -> None:
-        for k in ("induction", "threshold"):
-            v = opts.get(k)
-            if isinstance(v, str):
-                if v.strip().lower() not in _BOOL_TRUE + _BOOL_FALSE:
-                    raise ValueError(f"backend bmc: option {k} = {v!r} is not a boolean")
-                opts[k] = v.strip().lower() in _BOOL_TRUE
         super().__init__(**opts)
-        if self.opts["search"] not in ("linear", "doubling"):
-            raise ValueError(f"backend bmc: option search = {self.opts['search']!r} is not linear or doubling")
         solvers = installed_solvers()
         name = self.opts["solver"]
         if name not in solvers:

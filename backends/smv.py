@@ -245,7 +245,7 @@ class NuXmvBackend(_SmvBackend):
     path_names = ("nuXmv", "nuxmv")
     product = "nuXmv"
     options = {
-        "engine": (str, "ic3", "ic3 (complete), bdd (complete, shortest traces) or bmc (bounded: never SAFE)"),
+        "engine": (("ic3", "bdd", "bmc"), "ic3", "ic3 (complete), bdd (complete, shortest traces) or bmc (bounded: never SAFE)"),
         "bmc_length": (int, 30, "bound for engine=bmc"),
         "keep_files": (bool, False, "keep the temp dir with model.smv, the script and the output"),
         "memory_mb": (int, 0, "address-space limit for the checker in MB (0 = none); hitting it gives UNKNOWN"),
@@ -253,8 +253,6 @@ class NuXmvBackend(_SmvBackend):
 
     def __init__(self, **opts: Any) -> None:
         super().__init__(**opts)
-        if self.opts["engine"] not in ("ic3", "bdd", "bmc"):
-            raise ValueError(f"backend nuxmv: engine must be ic3, bdd or bmc, got {self.opts['engine']!r}")
         if self.opts["engine"] == "bdd":
             self.capabilities = frozenset({"proof", "shortest", "inputs", "choice"})  # type: ignore[misc]
         elif self.opts["engine"] == "bmc":

@@ -6,6 +6,8 @@ it never imports the grid, the scenario or the abstraction.
 
 from __future__ import annotations
 
+import math
+import re
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Optional
 
@@ -27,22 +29,34 @@ class Backend(ABC):
     capabilities: ClassVar[frozenset[str]] = frozenset()
     #: environment encoding used when the user does not choose one
     preferred_encoding: ClassVar[str] = "boxes"
-    #: option name -> (type, default, help); unknown options are refused at selection
-    options: ClassVar[dict[str, tuple[type, Any, str]]] = {}
+    #: option name -> (type, default, help); the type is bool, int, float, str or a tuple of the
+    #: allowed strings (a choice). Unknown options and values that do not convert are refused.
+    options: ClassVar[dict[str, tuple[Any, Any, str]]] = {}
 
     def __init__(self, **opts: Any) -> None:
-        unknown = sorted(set(opts) - set(self.options))
-        if unknown:
-            known = ", ".join(sorted(self.options)) or "none"
-            raise ValueError(f"backend {self.name} has no option {unknown[0]!r} (its options: {known})")
         self.opts = {k: d for k, (_, d, _) in self.options.items()}
-        for k, v in opts.items():
-            typ = self.options[k][0]
-            try:
-                self.opts[k] = typ(v) if not isinstance(v, typ) else v
-            except (TypeError, ValueError):
-                raise ValueError(f"backend {self.name}: option {k} = {v!r} is not of type {typ.__name__}") from None
+        self.opts.update(self.parse_options(opts))
 
+    @classmethod
+    def parse_options(cls, raw: dict[str, Any]) -> dict[str, Any]:
+        """Options converted by their declared types: command-line strings, or values of the type.
+
+        Raises PluginError naming the option, the value and what was expected: bools take
+        true/false/yes/no/on/off/1/0 (any case), ints only integer text, floats finite numbers,
+        choices one of their strings.
+        """
+        from .plugins import PluginError
+        out: dict[str, Any] = {}
+        for k, v in raw.items():
+            if k not in cls.options:
+                known = ", ".join(sorted(cls.options)) or "none"
+                raise PluginError(f"backend {cls.name} has no option {k!r} (its options: {known})")
+            typ = cls.options[k][0]
+            try:
+                out[k] = convert_option(typ, v)
+            except ValueError as exc:
+                raise PluginError(f"backend {cls.name}: option {k} = {v!r}: {exc}") from None
+        return out
     @classmethod
     def availability(cls) -> tuple[bool, str]:
         """(available, detail): a version string when available, else why not."""
@@ -52,3 +66,56 @@ class Backend(ABC):
     def check(self, model: Model, *, timeout: Optional[float] = None,
               progress: Optional[ProgressFn] = None) -> CheckResult:
         """Check every invariant of ``model``. Never SAFE without a proof."""
+
+
+_TRUE = ("true", "yes", "on", "1")
+_FALSE = ("false", "no", "off", "0")
+_INT_TEXT = re.compile(r"^[+-]?[0-9]+$")
+
+
+def option_type_name(typ: Any) -> str:
+    if isinstance(typ, tuple):
+        return "one of " + ", ".join(typ)
+    return {bool: "a boolean (true/false, yes/no, on/off, 1/0)", int: "an integer",
+            float: "a finite number", str: "a string"}.get(typ, getattr(typ, "__name__", str(typ)))
+
+
+def convert_option(typ: Any, v: Any) -> Any:
+    """``v`` (a string from the command line, or a value) as ``typ``; ValueError says what was expected."""
+    want = f"expected {option_type_name(typ)}"
+    if isinstance(typ, tuple):  # a choice
+        if isinstance(v, str) and v.strip() in typ:
+            return v.strip()
+        raise ValueError(want)
+    if typ is bool:
+        if isinstance(v, bool):
+            return v
+        if isinstance(v, str) and v.strip().lower() in _TRUE + _FALSE:
+            return v.strip().lower() in _TRUE
+        raise ValueError(want)
+    if typ is int:
+        if isinstance(v, int) and not isinstance(v, bool):
+            return v
+        if isinstance(v, str) and _INT_TEXT.match(v.strip()):
+            return int(v.strip())
+        raise ValueError(want)
+    if typ is float:
+        if isinstance(v, bool):
+            raise ValueError(want)
+        if isinstance(v, (int, float)):
+            x = float(v)
+        elif isinstance(v, str):
+            try:
+                x = float(v.strip())
+            except ValueError:
+                raise ValueError(want) from None
+        else:
+            raise ValueError(want)
+        if not math.isfinite(x):
+            raise ValueError(want)
+        return x
+    if typ is str:
+        if isinstance(v, str):
+            return v
+        raise ValueError(want)
+    raise ValueError(f"undeclared option type {typ!r}")

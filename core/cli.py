@@ -298,19 +298,12 @@ def _backend_options(args: argparse.Namespace) -> dict[str, Any]:
     if args.engine:
         opts["engine"] = args.engine
     if args.keep_files:
-        opts["keep_files"] = True
-    return opts
+        opts["keep_files"] = "true"
+    return opts  # raw strings: the backend converts them by its declared types (Backend.parse_options)
 
 
 def _parse_value(v: str) -> Any:
-    low = v.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for typ in (int, float):
-        try:
-            return typ(v)
-        except ValueError:
-            pass
+    """The text as given: only the backend knows an option's type (Backend.parse_options)."""
     return v
 
 
