@@ -27,6 +27,7 @@ def test_all_builtins_are_registered():
     assert set(STRATEGIES) <= set(plugins.refiners())
 
 
+@pytest.mark.slow  # the at_128 fixture: 12 runs at Max 128, about 20 s
 @pytest.mark.parametrize("base", BASES)
 @pytest.mark.parametrize("strategy", ["all-at-pose", "deep", "deep-all"])
 def test_same_counterexample_as_single(at_128, base, strategy):
@@ -38,6 +39,7 @@ def test_same_counterexample_as_single(at_128, base, strategy):
     assert o.real_voxel == ref.real_voxel
 
 
+@pytest.mark.slow  # the at_128 fixture: 12 runs at Max 128, about 20 s
 @pytest.mark.parametrize("base", BASES)
 @pytest.mark.parametrize("strategy", ["all-at-pose", "deep", "deep-all"])
 def test_at_least_30_percent_fewer_checker_runs(at_128, base, strategy):
@@ -90,6 +92,7 @@ def test_deep_frees_the_touched_part_of_the_hit_leaf():
                 assert tuple(v // (r2 // r) for v in idx2) != idx
 
 
+@pytest.mark.slow  # four runs at Max 128 on near_miss, about 30 s
 def test_near_miss_stays_safe_with_every_strategy():
     ref = verify(NEAR, base=4, max_res=128)
     for s in STRATEGIES[1:]:

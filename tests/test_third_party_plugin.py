@@ -72,6 +72,7 @@ def test_the_example_declares_an_entry_point_in_the_voxcegar_group():
     assert "[project.entry-points.voxcegar]" in text and f'{NAME} = "{MODULE}"' in text
 
 
+@pytest.mark.slow  # pip install + two runs at Max 128: about 10 s
 def test_installed_plugin_is_discovered_and_runs_the_loop(installed):
     eps = {ep.name: ep.value for ep in importlib.metadata.entry_points(group="voxcegar")}
     assert eps.get(NAME) == MODULE
