@@ -334,8 +334,16 @@ def test_keep_files(nusmv):
         shutil.rmtree(d)
     res = nusmv().check(counter_unsafe())
     assert "files" not in res.stats
-    # the peak is sampled from /proc while the checker runs: a run this short may end before a sample
-    assert res.stats["model_bytes"] > 0 and res.stats["peak_memory_mb"] >= 0 and res.stats["checker_seconds"] > 0
+    assert res.stats["model_bytes"] == len(emit(counter_unsafe()).text) and res.stats["checker_seconds"] > 0
+
+
+def test_peak_memory_is_the_checkers_own(nusmv):
+    # NuSMV's peak resident set (VmHWM sampled from /proc) is a few MB: more than nothing, and
+    # less than this Python process's own peak, which wait4's ru_maxrss of the child would include
+    import resource
+    res = nusmv().check(pose_model(P=300))
+    parent_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    assert 1.0 <= res.stats["peak_memory_mb"] < parent_mb, (res.stats, parent_mb)
 
 
 # ------------------------------------------------------------------ trace parser
@@ -520,3 +528,114 @@ def test_install_default_home(monkeypatch, tmp_path):
     assert nusmv_install.installed_binary() == tmp_path / "bin" / "NuSMV"
     monkeypatch.delenv("VOXCEGAR_HOME")
     assert nusmv_install.installed_binary() == Path.home() / ".cache" / "voxcegar" / "bin" / "NuSMV"
+
+
+# ------------------------------------------------------------------ 32-bit fitting (smv_fit)
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from voxcegar.backends.smv_fit import LIMIT, fit_model  # noqa: E402
+from voxcegar.core.backend import ModelNotSupported  # noqa: E402
+from voxcegar.core.model import Bounds, EnumType, Ite, Neg, evaluate  # noqa: E402
+
+_BIGS = [0, 1, -1, 7, 2**31 - 1, 2**31, -2**31, -2**31 - 1, 3 * 10**9, -3 * 10**9, 10**12, -10**12]
+_P, _D = Var("p"), Var("d")
+
+
+def _ints(depth: int = 3):
+    leaf = st.one_of(st.sampled_from([_P, _D]), st.sampled_from(_BIGS).map(Const))
+    if depth == 0:
+        return leaf
+    sub = _ints(depth - 1)
+    return st.one_of(
+        leaf,
+        st.tuples(st.sampled_from(["+", "-"]), sub, sub).map(lambda t: Binary(t[0], t[1], t[2])),
+        sub.map(Neg),
+        st.tuples(sub, st.sampled_from([-3, 2, 1000, 10**9])).map(lambda t: Binary("*", t[0], Const(t[1]))),
+        st.tuples(sub, sub, sub, sub).map(lambda t: Ite(t[0].lt(t[1]), t[2], t[3])),
+        st.tuples(st.lists(st.sampled_from(_BIGS), min_size=1, max_size=6), sub, st.sampled_from(_BIGS))
+          .map(lambda t: Lookup(tuple(t[0]), t[1], t[2])),
+    )
+
+
+def _cmp():
+    return st.tuples(st.sampled_from(["=", "!=", "<", "<=", ">", ">="]), _ints(), _ints()).map(
+        lambda t: Binary(t[0], t[1], t[2]))
+
+
+def _grid_model(inv) -> Model:
+    return Model("fit", {"p": IntType(0, 7)}, inputs={"d": IntType(-3, 3)}, init={"p": (Const(0),)},
+                 next={"p": (Ite(_P.lt(7), _P + 1, _P),)}, invariants={"inv": inv})
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_cmp())
+def test_fitting_keeps_every_comparison_and_fits(inv):
+    # the fitted invariant has the same truth value as the original on every valuation, by the
+    # reference evaluator, and every node of the fitted model is within 32 bits -- or the model
+    # is refused with the reason
+    model = _grid_model(inv).validate()
+    try:
+        fitted = fit_model(model)
+    except ModelNotSupported as exc:
+        assert "32-bit" in str(exc)
+        return
+    out = fitted.model
+    assert not fitted.offsets
+    b = Bounds(out)
+    stack = list(out.invariants.values()) + list(out.defines.values())
+    while stack:
+        x = stack.pop()
+        lo, hi = b(x)
+        assert -LIMIT <= lo and hi <= LIMIT, (x, lo, hi)
+        from voxcegar.core.model import children
+        stack.extend(children(x))
+    p, d = np.meshgrid(np.arange(0, 8), np.arange(-3, 4), indexing="ij")
+    env = {"p": p.ravel().astype(np.int64), "d": d.ravel().astype(np.int64)}
+    want = np.broadcast_to(evaluate(model.invariants["inv"], env, model), p.size)
+    got = np.broadcast_to(evaluate(out.invariants["inv"], env, out), p.size)
+    assert (want == got).all()
+
+
+def test_fitting_leaves_a_model_that_fits_untouched():
+    m = counter_unsafe()
+    assert fit_model(m).model is m
+
+
+@pytest.mark.parametrize("model,needle", [
+    # x * y of two values that do not fit: no exact 32-bit form
+    (Model("mul", {"x": IntType(0, 3 * 10**9)}, init={"x": (Const(0),)}, next={"x": (Var("x"),)},
+           invariants={"ok": (Var("x") * Var("x")).ne(5)}), "3000000001 values"),
+    (Model("mul2", {"x": IntType(0, 5)}, defines={"y": Lookup((3 * 10**9, 1), Var("x"), 0)},
+           init={"x": (Const(0),)}, next={"x": (Var("x"),)},
+           invariants={"ok": (Var("y") * Var("y")).ne(5)}), "'*'"),
+    (Model("wide", {"x": IntType(-2**40, 2**40)}, init={"x": (Const(0),)}, next={"x": (Var("x"),)},
+           invariants={"ok": Var("x").ne(5)}), "-1099511627776..1099511627776"),
+])
+def test_fitting_refuses_with_the_value(model, needle):
+    with pytest.raises(ModelNotSupported, match="32-bit") as exc:
+        fit_model(model.validate())
+    assert needle in str(exc.value)
+
+
+def test_single_valued_state_variable_is_declared_with_two_values(nusmv):
+    m = Model("one", {"s": IntType(5, 5), "e": EnumType(("only",)), "x": IntType(0, 3)},
+              init={"s": (Const(5),), "e": (Const(0),), "x": (Const(0),)},
+              next={"s": (Var("s"),), "e": (Var("e"),), "x": (Ite(Var("x").lt(3), Var("x") + 1, Var("x")),)},
+              invariants={"ok": (Var("s") + Var("x") + Var("e")).ne(8)})
+    text = emit(m).text
+    assert "v_s : 5..6;" in text and "v_e : 0..1;" in text
+    both_agree(m, nusmv)  # x = 3 at step 3: the trace keeps s = 5, e = 0
+    assert all(st["s"] == 5 and st["e"] == 0 for st in nusmv().check(m).trace.steps)
+
+
+def test_values_at_the_32_bit_edge_agree_with_explicit(nusmv):
+    # the emitter's own text is fed to NuSMV: a lookup over the edge values, compared to inputs
+    table = (2**31 - 1, -2**31 + 1, 2**31, -2**31, 3 * 10**9, 0)
+    m = Model("edge", {"p": IntType(0, 5)}, inputs={"d": IntType(-2, 2)},
+              defines={"v": Lookup(table, _P, 0)}, init={"p": (Const(0),)},
+              next={"p": (Ite(_P.lt(5), _P + 1, _P),)},
+              invariants={"ok": (Var("v") + _D).ne(2**31 + 2)})
+    both_agree(m, nusmv)  # 2**31 + 2 = table[2] + 2 first at p = 2 (table[0] + 2 is 2**31 + 1) -> length 3
+    assert nusmv().check(m).trace.length == 3
