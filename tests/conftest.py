@@ -35,9 +35,10 @@ def need(module: str):
     try:
         return importlib.import_module(module)
     except ImportError as exc:
-        extra = EXTRAS.get(module.split(".")[0])
-        hint = f" (pip install 'voxcegar[{extra}]')" if extra else ""
-        missing(f"{module} is not installed{hint}: {exc}")
+        why = str(exc)
+    extra = EXTRAS.get(module.split(".")[0])
+    hint = f" (pip install 'voxcegar[{extra}]')" if extra else ""
+    missing(f"{module} is not installed{hint}: {why}")
 
 
 @pytest.fixture

@@ -414,3 +414,44 @@ def test_tests_do_not_load_installed_entry_points(tmp_path, monkeypatch, entry_p
             "voxcegar-dev-installed 9.9"
     finally:
         sys.modules.pop("vx_test_devplug", None)
+
+
+# ------------------------------------------------------------------ the conftest helpers (issue 8, section 4)
+
+HELPERS = """
+import pytest
+from conftest import need
+
+def test_missing_optional_module():
+    need("no_such_module_for_voxcegar_tests")
+
+def test_missing_shared_data(shared_data):
+    pass
+
+def test_present_optional_module():
+    assert need("numpy").__name__ == "numpy"
+
+def test_own_modules_are_not_optional():
+    with pytest.raises(ValueError, match="not optional"):
+        need("voxcegar.core.sweep")
+"""
+
+
+@pytest.mark.parametrize("ci,want", [(None, "2 passed, 2 skipped"), ("true", "1 failed, 2 passed, 1 error")])
+def test_need_and_shared_data_skip_locally_and_fail_under_ci(tmp_path, ci, want):
+    """The real conftest, copied where ../shared is absent, in a pytest process of its own."""
+    import os
+    import shutil
+    shutil.copy(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
+    (tmp_path / "test_helpers.py").write_text(HELPERS)
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    if ci:
+        env["CI"] = ci
+    p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--rootdir", str(tmp_path),
+                        str(tmp_path / "test_helpers.py")], capture_output=True, text=True, env=env, cwd=tmp_path,
+                       timeout=300, stdin=subprocess.DEVNULL)
+    assert want in p.stdout, p.stdout + p.stderr
+    assert p.returncode == (1 if ci else 0)
+    if ci:  # the fixture fails in setup (an error), the helper in the test (a failure): both fail the run
+        assert "every optional part .ci/run installs must be present" in p.stdout
+        assert "During handling" not in p.stdout
