@@ -1,35 +1,33 @@
-"""A scenario's [environment] -> the grid it describes, then the Max grid."""
+"""A scenario's [environment] -> the grid it describes, then the Max grid.
+
+Every dense array made here (the grid, its padding, the pooled Max grid) is estimated first and
+refused with a GridError over the budget ``grid_memory_limit()`` ($VOXCEGAR_GRID_MEMORY_GB, default 4).
+"""
 
 from __future__ import annotations
 
-import os
-
 from .binvox import read_binvox
-from .grid import GridError, VoxelGrid, is_pow2, load_npy, rasterize_boxes, reduce_to
+from .grid import GridError, VoxelGrid, grid_memory_limit, is_pow2, load_npy, rasterize_boxes, reduce_to
 from .scenario import Environment
 
-
-def grid_memory_limit() -> int:
-    """Bytes a dense grid may take: $VOXCEGAR_GRID_MEMORY_GB (default 4), refused before allocating."""
-    raw = os.environ.get("VOXCEGAR_GRID_MEMORY_GB", "4")
-    try:
-        gb = float(raw)
-        if not gb > 0:
-            raise ValueError
-    except ValueError:
-        raise GridError(f"environment variable VOXCEGAR_GRID_MEMORY_GB = {raw!r}: must be a positive number") from None
-    return int(gb * 2**30)
+__all__ = ["grid_memory_limit", "load_grid", "split_warnings", "max_grid"]
 
 
-def load_grid(env: Environment) -> tuple[VoxelGrid, list[str]]:
-    """The grid as given (binvox, npy, rasterised boxes or a voxelised mesh) and notes on what was done to it."""
+def load_grid(env: Environment, source: str | None = None) -> tuple[VoxelGrid, list[str]]:
+    """The grid as given (binvox, npy, rasterised boxes or a voxelised mesh) and notes on what was done to it.
+
+    source : the scenario file, for messages about keys of the scenario itself (boxes).
+    """
     notes: list[str] = []
+    limit = grid_memory_limit()
     if env.kind == "binvox":
-        grid, note = read_binvox(env.path, memory_limit=grid_memory_limit())
+        grid, note = read_binvox(env.path, memory_limit=limit)
     elif env.kind == "npy":
-        grid, note = load_npy(str(env.path), env.translate, env.voxel_size)
+        grid, note = load_npy(str(env.path), env.translate, env.voxel_size, memory_limit=limit)
     elif env.kind == "boxes":
-        grid = rasterize_boxes(env.boxes, env.bounds_min, env.bounds_size, env.resolution)
+        what = f"{source}: environment" if source else "environment"
+        grid = rasterize_boxes(env.boxes, env.bounds_min, env.bounds_size, env.resolution, what=what,
+                               memory_limit=limit)
         note = ""
     elif env.kind == "mesh":
         from .mesh import voxelize_mesh  # trimesh is imported only for mesh environments
@@ -65,4 +63,4 @@ def max_grid(grid: VoxelGrid, max_res: int | None, source: str) -> tuple[VoxelGr
     if max_res > grid.resolution:
         raise GridError(f"{source}: verify.max = {max_res}: above the grid's resolution {grid.resolution}")
     notes = [f"grid {grid.resolution}^3 reduced to Max {max_res}^3 by OR-pooling"] if max_res < grid.resolution else []
-    return reduce_to(grid, max_res), notes
+    return reduce_to(grid, max_res, what=f"{source}: verify.max = {max_res}"), notes

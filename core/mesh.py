@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import math
 import os
+from fractions import Fraction
 from typing import Sequence
 
 import numpy as np
 
-from .grid import GridError, VoxelGrid, is_pow2
+from .grid import GridError, VoxelGrid, check_frame, check_memory, grid_memory_limit, is_pow2
 
 __all__ = ["UNITS", "voxelize_mesh", "surface_voxels", "interior_voxels"]
 
@@ -161,46 +162,81 @@ def surface_voxels(tri: np.ndarray, resolution: int, occ: np.ndarray | None = No
 
 
 def _orient_sign(ax, ay, bx, by, px, py) -> tuple[np.ndarray, np.ndarray]:
-    """Sign of the edge function of a->b at p, perturbed to p + (e, e^2); all int64, exact."""
+    """Sign of the edge function of a->b at p, perturbed to p + (e, e^2); int64 or Python ints, exact."""
     dx, dy = bx - ax, by - ay
     w = dx * (py - ay) - dy * (px - ax)
-    s = np.sign(w)
+    s = np.sign(w).astype(np.int64)
     tie = s == 0
-    s[tie] = np.where(dy[tie] != 0, -np.sign(dy[tie]), np.sign(dx[tie]))
+    s[tie] = np.where(dy[tie] != 0, -np.sign(dy[tie]), np.sign(dx[tie])).astype(np.int64)
     return s, w
 
 
-def interior_voxels(tri: np.ndarray, resolution: int) -> np.ndarray | None:
-    """Voxels of an n^3 grid whose centre is inside a closed mesh (ray parity or nonzero winding along +z).
+_U = 2.0 ** -53  # unit roundoff of float64
+_SLAB = 1 << 22  # winding counters per slab of x rows in the fill's final pass (float64: 32 MB)
 
-    tri : (F, 3, 3) float, voxel units. Returns (n, n, n) bool, or None when the coordinates are too
-    large for exact int64 arithmetic (more than 2^28 voxels from the grid).
+
+def interior_voxels(tri: np.ndarray, resolution: int, occ: np.ndarray | None = None,
+                    memory_limit: int | None = None, what: str = "the mesh fill") -> np.ndarray:
+    """Set the voxels of an n^3 grid whose centre is inside a closed mesh (nonzero winding along +z).
+
+    tri : (F, 3, 3) float, voxel units, any finite magnitude (below 2^900). Returns occ : (n, n, n) bool
+    (the given one, or a new one) with the inside centres set. The crossings are kept sparse, as
+    (column, height, sign), and summed slab by slab, so the only dense array is ``occ``; their memory
+    counts against ``memory_limit`` (bytes, default the grid budget) and is refused with a GridError
+    naming ``what`` before it is allocated.
+
+    Nonzero winding includes odd parity (an odd count of +-1 is never 0), so overlapping bodies and
+    inconsistently oriented closed meshes are both filled at least as much as parity fills them.
+    Exactness: xy is snapped to a 1/q lattice and tested in integers, int64 while the coordinates fit
+    (|x| q <= 2^29), Python integers beyond that (a far vertex is slow, never wrong). The crossing's
+    height is a float convex combination, off by at most ~16 u max|z|; when that could pass a centre
+    by 0.25 voxel or more (z beyond ~1e14 voxels) it is decided in fractions.
     """
     n = resolution
+    limit = grid_memory_limit() if memory_limit is None else memory_limit
+    if occ is None:
+        check_memory(n ** 3, f"{what}: a {n}^3 grid", limit)
+        occ = np.zeros((n, n, n), dtype=bool)
+    tri = np.asarray(tri, dtype=float)
     # crossings below every centre toggle nothing (those above the grid still count); a float bounding
     # box with a margin of one voxel (more than the snapping moves anything) preselects the triangles
     keep = tri[:, :, 2].max(axis=1) > 0.0
     keep &= np.all((tri[:, :, :2].max(axis=1) > -1.0) & (tri[:, :, :2].min(axis=1) < n + 1.0), axis=1)
     tri = tri[keep]
-    toggles = np.zeros((n, n, n + 1), dtype=bool)  # [i, j, m]: a crossing above the lowest m centres
-    # signed crossings too (nonzero winding rule): overlapping closed bodies, where parity would call
-    # the overlap outside, stay inside; int8 holds up to 127 nested bodies
-    winding = np.zeros((n, n, n + 1), dtype=np.int8)
-    if len(tri):
-        big = max(float(np.abs(tri[:, :, :2]).max()), float(n)) + 1.0
-        if big > 2.0 ** 28:
-            return None
-        q = min(_MAX_Q, 1 << int(math.floor(math.log2(2.0 ** 29 / big))))  # |coords| * q <= 2^29: no overflow
-        xy = np.rint(tri[:, :, :2] * q).astype(np.int64)  # (F, 3, 2)
+    if not len(tri):
+        return occ
+    if not np.abs(tri).max() < 2.0 ** 900:
+        raise GridError(f"{what}: vertex coordinates beyond 2^900 voxels cannot be filled exactly")
+    axy = np.abs(tri[:, :, :2]).max(axis=(1, 2))
+    big = max(float(axy.max()), float(n)) + 1.0
+    # the lattice: as fine as int64 allows for every vertex, but never coarser than 1/8 voxel (then the
+    # vertices beyond 2^26 voxels take the Python-integer path)
+    q = max(8, min(_MAX_Q, 1 << max(0, int(math.floor(math.log2(2.0 ** 29 / big))))))
+    near = axy * q <= 2.0 ** 29
+    # exact: x * q is a power-of-two scaling (no rounding below 2^1023), rint is the snapping
+    xy_f = np.rint(tri[:, :, :2] * q)
+    keys, signs, held = [], [], 0
+    for part in (near, ~near):
+        if not part.any():
+            continue
+        t_part = tri[part]
+        if part is near:
+            xy = xy_f[part].astype(np.int64)  # (F, 3, 2)
+        else:
+            xy = np.vectorize(int, otypes=[object])(xy_f[part])
         # candidate columns from the snapped coordinates: centre i*q + q/2 within [min, max]
         lo = np.maximum(-((q // 2 - xy.min(axis=1)) // q), 0)
         hi = np.minimum((xy.max(axis=1) - q // 2) // q, n - 1)
         ok = np.all(hi >= lo, axis=1)
-        tri, xy, lo, hi = tri[ok], xy[ok], lo[ok], hi[ok]
-        z = tri[:, :, 2]
+        t_part, xy = t_part[ok], xy[ok]
+        lo, hi = lo[ok].astype(np.int64), hi[ok].astype(np.int64)
+        z = t_part[:, :, 2]
+        zerr = 16 * _U * np.abs(z).max(axis=1)  # (F,) bound on the float crossing height's error
         for t, idx in _pairs(lo, hi - lo + 1):
             px = idx[:, 0] * q + q // 2
             py = idx[:, 1] * q + q // 2
+            if part is not near:
+                px, py = px.astype(object), py.astype(object)
             x0, y0 = xy[t, 0, 0], xy[t, 0, 1]
             x1, y1 = xy[t, 1, 0], xy[t, 1, 1]
             x2, y2 = xy[t, 2, 0], xy[t, 2, 1]
@@ -208,23 +244,48 @@ def interior_voxels(tri: np.ndarray, resolution: int) -> np.ndarray | None:
             s1, w1 = _orient_sign(x2, y2, x0, y0, px, py)
             s2, w2 = _orient_sign(x0, y0, x1, y1, px, py)
             inside = ((s0 > 0) & (s1 > 0) & (s2 > 0)) | ((s0 < 0) & (s1 < 0) & (s2 < 0))
-            inside &= (w0 + w1 + w2) != 0  # (never false when inside: a zero-area projection has mixed signs)
+            area = w0 + w1 + w2  # twice the signed xy area: the face's z sense
+            inside &= (area != 0).astype(bool)  # (never false when inside: a zero-area projection has mixed signs)
             if not inside.any():
                 continue
             t, idx = t[inside], idx[inside]
-            w = np.stack([w0[inside], w1[inside], w2[inside]], axis=1).astype(float)
+            wi = np.stack([w0[inside], w1[inside], w2[inside]], axis=1)
+            w = wi.astype(float)
             zc = (w * z[t]).sum(axis=1) / w.sum(axis=1)  # a convex combination: within the triangle
             m = np.clip(np.ceil(zc - 0.5), 0, n).astype(np.int64)  # centres k + 0.5 < zc
-            flat = (idx[:, 0] * n + idx[:, 1]) * (n + 1) + m
-            u, c = np.unique(flat, return_counts=True)
-            toggles.reshape(-1)[u[c % 2 == 1]] ^= True
-            area = (w0[inside] + w1[inside] + w2[inside])  # twice the signed xy area: the face's z sense
-            np.add.at(winding.reshape(-1), flat, np.sign(area).astype(np.int8))
-    # voxel k is inside iff an odd number of crossings lie above its centre (m > k), or their signed
-    # sum is non-zero; the union of the two rules only adds SOLID voxels, which is the safe side
-    above = np.logical_xor.accumulate(toggles[:, :, ::-1], axis=2)[:, :, ::-1]
-    wind = np.cumsum(winding[:, :, ::-1], axis=2, dtype=np.int8)[:, :, ::-1]
-    return np.ascontiguousarray(above[:, :, 1:] | (wind[:, :, 1:] != 0))
+            # a height off by less than 0.25 voxel is harmless (a centre it moves across is within
+            # 0.5 voxel of the surface: a surface voxel); beyond, decide in fractions
+            unsure = np.flatnonzero(zerr[t] >= 0.25)
+            for r in unsure.tolist():
+                ws = [int(v) for v in wi[r]]
+                exact = sum(Fraction(a) * Fraction(float(b)) for a, b in zip(ws, z[t[r]])) / sum(ws)
+                m[r] = min(n, max(0, math.ceil(exact - Fraction(1, 2))))
+            sign = np.sign(area[inside].astype(float)).astype(np.int8)
+            held += 9 * len(m)
+            # the sparse crossings, and at the end their sorted copies: about 3 x 9 bytes each
+            check_memory(occ.nbytes + 400 * _CHUNK + 3 * held, f"{what}: the ray crossings", limit)
+            keys.append((idx[:, 0] * n + idx[:, 1]) * (n + 1) + m)
+            signs.append(sign)
+    if not keys:
+        return occ
+    key = np.concatenate(keys)
+    sign = np.concatenate(signs)
+    del keys, signs
+    order = np.argsort(key, kind="stable")
+    key, sign = key[order], sign[order]
+    del order
+    # voxel k is inside iff the signed crossings above its centre (m > k) do not cancel
+    rows = max(1, _SLAB // (n * (n + 1)))
+    for i0 in range(0, n, rows):
+        i1 = min(n, i0 + rows)
+        a, b = np.searchsorted(key, [i0 * n * (n + 1), i1 * n * (n + 1)])
+        if a == b:
+            continue
+        wind = np.bincount(key[a:b] - i0 * n * (n + 1), weights=sign[a:b],
+                           minlength=(i1 - i0) * n * (n + 1)).reshape(i1 - i0, n, n + 1)
+        above = np.cumsum(wind[:, :, ::-1], axis=2)[:, :, ::-1]
+        occ[i0:i1] |= above[:, :, 1:] != 0
+    return occ
 
 
 def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 128,
@@ -244,13 +305,20 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
         raise GridError(f"{path}: resolution = {resolution!r}: must be a power of two")
     if (bounds_min is None) != (bounds_size is None):
         raise GridError(f"{path}: give both bounds_min and bounds_size, or neither")
+    limit = grid_memory_limit()
+    n = resolution
+    # the dense grid and the vectorised chunk's temporaries, before the file is even read
+    check_memory(n ** 3 + 400 * _CHUNK, f"{path}: resolution = {n}: the {n}^3 voxel grid and its work space",
+                 limit)
     trimesh, mesh = _load(path)
     tri = np.asarray(mesh.triangles, dtype=float) * UNITS[units]  # (F, 3, 3) metres
     if not np.all(np.isfinite(tri)):
         raise GridError(f"{path}: the mesh has non-finite vertex coordinates")
+    # the triangles in metres and in voxel units (72 bytes each), the merged copy for the topology
+    check_memory(n ** 3 + 400 * _CHUNK + 3 * tri.nbytes,
+                 f"{path}: resolution = {n}: the {n}^3 voxel grid and {len(tri)} triangles", limit)
     mlo, mhi = tri.reshape(-1, 3).min(axis=0), tri.reshape(-1, 3).max(axis=0)
     notes = [f"mesh of {len(tri)} triangles, {units}; bounding box {_fmt(mlo)} .. {_fmt(mhi)} m"]
-    n = resolution
     if bounds_min is None:
         extent = float((mhi - mlo).max())
         if not extent > 0:
@@ -276,8 +344,15 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
                          f"bounds {_fmt(origin)} .. {_fmt(top)} m; the part outside is not in the grid "
                          f"(space outside counts as free)")
     vs = size / n
-    tv = (tri - origin) / vs  # voxel units
-    occ = surface_voxels(tv, n)
+    check_frame(origin, size, n, f"{path}: bounds")
+    with np.errstate(over="ignore"):
+        tv = (tri - origin) / vs  # voxel units
+    if not np.all(np.isfinite(tv)):
+        raise GridError(f"{path}: vertex coordinates too far from the grid: they overflow in voxel units "
+                        f"(voxel {vs:.4g} m)")
+    # rounding of the metres (units), of tri - origin and of the division: at most 4 u of the magnitudes
+    err = 4 * 2.0 ** -53 * (np.abs(tri).max(axis=(1, 2)) + float(np.abs(origin).max()) + size) / vs
+    occ = surface_voxels(tv, n, vertex_error=err)
     n_surface = int(np.count_nonzero(occ))
     if fill:
         solid = trimesh.Trimesh(vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3),
@@ -286,13 +361,9 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
             notes.append("warning: the mesh is not watertight, so its interior is not filled (surface voxels only): "
                          "a motion entirely inside it would not collide")
         else:
-            inner = interior_voxels(tv, n)
-            if inner is None:
-                notes.append("interior not filled: coordinates too far from the grid for exact arithmetic")
-            else:
-                occ |= inner
-                notes.append(f"watertight: interior filled ({int(np.count_nonzero(occ)) - n_surface} "
-                             f"voxels inside besides the surface)")
+            interior_voxels(tv, n, occ=occ, memory_limit=limit, what=f"{path}: fill = true")
+            notes.append(f"watertight: interior filled ({int(np.count_nonzero(occ)) - n_surface} "
+                         f"voxels inside besides the surface)")
     notes.append(f"voxelised at {n}^3 (voxel {vs:.4g} m): {n_surface} surface voxels, conservatively")
     if not occ.any():
         notes.append("warning: no voxel is SOLID (no triangle reaches into the bounds)")

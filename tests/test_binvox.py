@@ -137,9 +137,10 @@ def grids(draw) -> VoxelGrid:
         occ[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = draw(st.booleans())
     if draw(st.booleans()):
         occ = occ.transpose(draw(st.permutations([0, 1, 2])))  # non-contiguous input
-    finite = st.floats(allow_nan=False, allow_infinity=False)
+    # any float the supported frames admit (grid.check_frame: |translate| <= 1e9 m, voxel >= 1e-9 m)
+    finite = st.floats(min_value=-1e9, max_value=1e9)
     translate = draw(st.lists(finite, min_size=3, max_size=3))
-    scale = draw(st.floats(min_value=0, exclude_min=True, allow_infinity=False))
+    scale = draw(st.floats(min_value=1e-9 * n, max_value=1e9))
     return VoxelGrid(occ, np.array(translate), scale)
 
 

@@ -31,8 +31,9 @@ def write(tmp_path, env, z=0.5, name="t"):
 
 def test_boxes_are_rasterised_conservatively():
     g = rasterize_boxes([((0.25, 0.25, 0.25), (0.5, 0.3, 0.26))], (0, 0, 0), 1.0, 8)
-    # a face on a voxel boundary (x = 0.5) touches the voxel beyond it too
-    assert g.occupancy[2:5, 2, 2].all() and g.solid == 3
+    # a face on a voxel boundary touches the voxel beyond it too, on both sides: x = 0.25 (boundary 2)
+    # and 0.5 (boundary 4) give voxels 1..4; y and z start on boundary 2 and end inside voxel 2: 1..2
+    assert g.occupancy[1:5, 1:3, 1:3].all() and g.solid == 4 * 2 * 2
 
 
 def test_boxes_scenario_collides_and_clears(tmp_path):
