@@ -339,3 +339,16 @@ def test_cell_command_is_isolated(monkeypatch):
     [(cmd, kw)] = seen
     assert cmd[:4] == [sys.executable, "-I", "-m", "voxcegar.core.sweep"]
     assert kw.get("shell") in (None, False) and kw["start_new_session"] is True
+
+
+def test_csv_is_written_before_anything_renders(tmp_path, monkeypatch, capsys):
+    """A crash while drawing (any output step after the cells) leaves the results on disk."""
+    def broken(*a, **kw):
+        raise RuntimeError("the renderer broke")
+
+    monkeypatch.setattr(sweep, "write_heatmap", broken)
+    monkeypatch.setattr(sweep, "tables", broken)
+    assert cli.main(["sweep", str(SAFE), "--max", "2", "--output", str(tmp_path), "--quiet"]) == 6
+    assert "the renderer broke" in capsys.readouterr().err
+    [row] = _read(tmp_path / "sweep_safe.csv")
+    assert row["status"] == "safe" and (row["base"], row["max"]) == ("2", "2")
