@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from voxcegar.core.backend import ModelNotSupported
-from voxcegar.core.model import (ARITH_OPS, And, Binary, BoolType, Bounds, Case, Const, EnumType, Expr,
+from voxcegar.core.model import (ARITH_OPS, And, Binary, BoolType, Bounds, Case, Const, Expr,
                                  IntType, Ite, Lookup, Model, Neg, Not, Or, Var, children, evaluate,
                                  format_expr)
 
