@@ -59,6 +59,24 @@ def _balanced(faces: np.ndarray) -> bool:
     return bool(np.all((keys[pos] == rev) & (counts[pos] == counts)))
 
 
+def _closed(trimesh, tri: np.ndarray) -> bool:
+    """Is the (F, 3, 3) triangle soup a closed surface: bit-equal vertices merged, or trimesh's merge?
+
+    Exact merging first (no arithmetic, any magnitude); trimesh's tolerant merge (which rounds
+    coordinates and warns on huge ones) only when that finds the mesh open, with its warnings silenced.
+    A wrong "closed" only adds SOLID voxels (the fill), never removes one.
+    """
+    _, inv = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
+    if _balanced(inv.reshape(-1, 3)):
+        return True
+    import warnings
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        solid = trimesh.Trimesh(vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3),
+                                process=True)  # merged vertices, for the edge topology only
+        return bool(solid.is_watertight or _balanced(solid.faces))
+
+
 def _load(path: str):
     try:
         import trimesh
@@ -355,9 +373,7 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
     occ = surface_voxels(tv, n, vertex_error=err)
     n_surface = int(np.count_nonzero(occ))
     if fill:
-        solid = trimesh.Trimesh(vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3),
-                                process=True)  # merged vertices, for the edge topology only
-        if not (solid.is_watertight or _balanced(solid.faces)):
+        if not _closed(trimesh, tri):
             notes.append("warning: the mesh is not watertight, so its interior is not filled (surface voxels only): "
                          "a motion entirely inside it would not collide")
         else:
