@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from typing import BinaryIO
 
 import numpy as np
 
-from voxcegar.core.grid import GridError, VoxelGrid, is_pow2, next_pow2, pad_to_pow2
+from voxcegar.core.grid import GridError, VoxelGrid, check_frame, is_pow2, next_pow2, pad_to_pow2, size_text
 
 __all__ = ["read_binvox", "write_binvox"]
 
@@ -36,6 +37,10 @@ _MAX_LINE_BYTES = 4096
 # instead of a second dense-sized array.
 _CHUNK_PAIRS = 1 << 16
 _MAX_RUN = 255
+# the format's numbers as binvox writes them: plain decimal integers, decimals with an optional
+# exponent; no underscores, inf, nan, hex or other Python-only syntax
+_INT = re.compile(rb"[+-]?[0-9]+")
+_DECIMAL = re.compile(rb"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
 
 
 def _err(path: object, msg: str) -> GridError:
@@ -59,10 +64,9 @@ def _parse_header(f: BinaryIO, path: object) -> tuple[int, tuple[int, int, int],
         raise _err(path, f"bad magic {_show(first[:16].rstrip())}, expected '#binvox 1' or '#binvox 2'")
     if len(toks) < 2 or (len(toks) > 2 and not toks[2].startswith(b"#")):
         raise _err(path, f"bad magic line {_show(first.rstrip())}, expected '#binvox <version>'")
-    try:
-        version = int(toks[1])
-    except ValueError:
-        raise _err(path, f"non-numeric version {_show(toks[1])}") from None
+    if not _INT.fullmatch(toks[1]):
+        raise _err(path, f"non-numeric version {_show(toks[1])}")
+    version = int(toks[1])
     if version not in (1, 2):
         raise _err(path, f"unknown version {version} (supported: 1, 2)")
 
@@ -100,10 +104,9 @@ def _parse_header(f: BinaryIO, path: object) -> tuple[int, tuple[int, int, int],
 
     dims: list[int] = []
     for tok in fields[b"dim"]:
-        try:
-            d = int(tok)
-        except ValueError:
-            raise _err(path, f"non-numeric 'dim' value {_show(tok)} (want a positive integer)") from None
+        if not _INT.fullmatch(tok):
+            raise _err(path, f"non-numeric 'dim' value {_show(tok)} (want a positive integer)")
+        d = int(tok)
         if d <= 0:
             raise _err(path, f"non-positive 'dim' value {d}")
         dims.append(d)
@@ -111,18 +114,17 @@ def _parse_header(f: BinaryIO, path: object) -> tuple[int, tuple[int, int, int],
     def floats(key: bytes) -> list[float]:
         out = []
         for tok in fields[key]:
-            try:
-                out.append(float(tok))
-            except ValueError:
-                raise _err(path, f"non-numeric '{key.decode()}' value {_show(tok)}") from None
+            if not _DECIMAL.fullmatch(tok):
+                raise _err(path, f"non-numeric '{key.decode()}' value {_show(tok)} (want a decimal number)")
+            out.append(float(tok))
         return out
 
     translate = floats(b"translate")
     if not all(math.isfinite(t) for t in translate):
-        raise _err(path, f"non-finite 'translate' {' '.join(map(str, translate))}")
+        raise _err(path, f"'translate' {b' '.join(fields[b'translate']).decode()}: overflows to infinity")
     (scale,) = floats(b"scale")
     if not (math.isfinite(scale) and scale > 0):
-        raise _err(path, f"'scale' must be positive and finite, got {scale}")
+        raise _err(path, f"'scale' must be positive and finite, got {fields[b'scale'][0].decode()}")
     return version, (dims[0], dims[1], dims[2]), np.array(translate, dtype=float), scale
 
 
@@ -152,8 +154,12 @@ def read_binvox(path: str | os.PathLike, *, memory_limit: int = 4 * 2**30) -> tu
         side = next_pow2(n)
         nvox = n ** 3
         if side ** 3 > memory_limit:
-            raise _err(path, f"'dim' {n} {n} {n} needs a dense grid of {side ** 3} bytes "
-                             f"(side {side}), over the memory limit of {memory_limit} bytes")
+            raise _err(path, f"'dim' {n} {n} {n}: the dense {side}^3 grid would allocate {size_text(side ** 3)} "
+                             f"({side ** 3} bytes), over the grid memory budget of {size_text(memory_limit)} "
+                             f"({memory_limit} bytes, VOXCEGAR_GRID_MEMORY_GB)")
+        # the frame as padded (translate and the voxel size kept): refused before the data is read
+        check_frame(translate, scale * side / n, side, os.fspath(path),
+                    "'translate'", f"'scale' {scale!r}")
         # Every pair covers >= 1 voxel, so more than 2*nvox bytes must overflow:
         # refuse before reading a huge data section into memory.
         nbytes = os.fstat(f.fileno()).st_size - f.tell()
@@ -194,7 +200,7 @@ def read_binvox(path: str | os.PathLike, *, memory_limit: int = 4 * 2**30) -> tu
     occ = flat.reshape(n, n, n).transpose(0, 2, 1)  # stored [x, z, y] -> view [x, y, z]
     note = ""
     if not is_pow2(n):
-        occ = pad_to_pow2(occ)
+        occ = pad_to_pow2(occ, f"{os.fspath(path)}: 'dim' {n} {n} {n}", memory_limit)
         scale = scale * side / n
         note = f"padded {n}^3 to {side}^3 with free voxels"
     try:

@@ -95,24 +95,28 @@ MIN_VOXEL = 1e-9     # metres
 MAX_EXTENT = 1e9     # metres: |translate| and the side
 
 
-def check_frame(translate: Sequence[float], scale: float, resolution: int, what: str) -> None:
-    """Refuse a world frame the float geometry cannot use: ``what`` names the file and key.
+def check_frame(translate: Sequence[float], scale: float, resolution: int, where: str,
+                translate_key: str = "translate", scale_key: str = "scale") -> None:
+    """Refuse a world frame the float geometry cannot use, naming ``where`` (the file) and the key.
 
-    translate (3,) metres, scale (the cube's side) metres, resolution voxels per side.
+    translate (3,) metres, scale (the cube's side) metres, resolution voxels per side. The keys name
+    the values as the source spells them (binvox 'scale', a scenario's environment.voxel_size, ...).
     """
     t = np.asarray(translate, dtype=float).reshape(3)
     if not np.all(np.isfinite(t)) or np.abs(t).max() > MAX_EXTENT:
-        raise GridError(f"{what}: translate {t.tolist()}: must be finite and within {MAX_EXTENT:g} m of the origin")
+        raise GridError(f"{where}: {translate_key} {t.tolist()}: must be finite and within {MAX_EXTENT:g} m "
+                        f"of the origin")
     try:
-        scale = float(scale)
+        side = float(scale)
     except (TypeError, ValueError):
-        raise GridError(f"{what}: scale {scale!r}: not a number") from None
-    if not (math.isfinite(scale) and 0 < scale <= MAX_EXTENT):
-        raise GridError(f"{what}: scale {scale!r}: the cube's side must be positive and at most {MAX_EXTENT:g} m")
-    vs = scale / resolution
+        raise GridError(f"{where}: {scale_key} {scale!r}: not a number") from None
+    if not (math.isfinite(side) and 0 < side <= MAX_EXTENT):
+        raise GridError(f"{where}: {scale_key}: the cube's side {side!r} m must be positive and at most "
+                        f"{MAX_EXTENT:g} m")
+    vs = side / resolution
     if not vs >= MIN_VOXEL:
-        raise GridError(f"{what}: scale {scale!r}: the voxel size {vs:.3g} m (scale / {resolution}) is below "
-                        f"{MIN_VOXEL:g} m, too small for the float geometry")
+        raise GridError(f"{where}: {scale_key}: the voxel size {vs:.3g} m (side {side!r} m / {resolution}) is "
+                        f"below {MIN_VOXEL:g} m, too small for the float geometry")
 
 
 def is_pow2(n: int) -> bool:
@@ -203,7 +207,7 @@ def rasterize_boxes(boxes: Sequence[tuple[Sequence[float], Sequence[float]]], tr
     and i <= u(hi), u(x) = (x - t) n / s. ``what`` names the source for the memory budget's message.
     """
     n = resolution
-    check_frame(translate, scale, n, what)
+    check_frame(translate, scale, n, what, "bounds.min", "bounds.size")
     check_memory(n ** 3, f"{what}: resolution = {n}: a {n}^3 grid", memory_limit)
     t = [Fraction(float(v)) for v in translate]
     per = Fraction(n) / Fraction(float(scale))  # voxels per metre, exactly
@@ -259,7 +263,8 @@ def load_npy(path: str, translate: Sequence[float], voxel_size: float,
     limit = grid_memory_limit() if memory_limit is None else memory_limit
     arr = read_npy(path, limit)
     side = next_pow2(max(arr.shape))
-    check_frame(translate, float(voxel_size) * side, side, f"{path}: voxel_size = {voxel_size!r}")
+    check_frame(translate, float(voxel_size) * side, side, path, "environment.translate",
+                f"environment.voxel_size = {voxel_size!r}")
     padded = pad_to_pow2(arr, f"{path}: shape {tuple(arr.shape)}", limit)
     note = "" if padded is arr else f"padded {arr.shape} to {padded.shape[0]}^3 with free voxels"
     return VoxelGrid(padded, np.asarray(translate, dtype=float), float(voxel_size) * padded.shape[0]), note

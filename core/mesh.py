@@ -362,7 +362,7 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
                          f"bounds {_fmt(origin)} .. {_fmt(top)} m; the part outside is not in the grid "
                          f"(space outside counts as free)")
     vs = size / n
-    check_frame(origin, size, n, f"{path}: bounds")
+    check_frame(origin, size, n, path, "bounds.min", "bounds.size")
     with np.errstate(over="ignore"):
         tv = (tri - origin) / vs  # voxel units
     if not np.all(np.isfinite(tv)):

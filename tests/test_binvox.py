@@ -220,11 +220,11 @@ BAD = [  # name, content, text the one-line message must contain
     ("no_dim", b"#binvox 1\ntranslate 0 0 0\nscale 1\ndata\n" + R8, "missing 'dim'"),
     ("no_translate", b"#binvox 1\ndim 2 2 2\nscale 1\ndata\n" + R8, "missing 'translate'"),
     ("no_scale", b"#binvox 1\ndim 2 2 2\ntranslate 0 0 0\ndata\n" + R8, "missing 'scale'"),
-    ("scale_zero", HEADER.replace(b"scale 1", b"scale 0") + R8, "'scale' must be positive and finite, got 0.0"),
-    ("scale_neg", HEADER.replace(b"scale 1", b"scale -2") + R8, "got -2.0"),
-    ("scale_nan", HEADER.replace(b"scale 1", b"scale nan") + R8, "got nan"),
-    ("scale_inf", HEADER.replace(b"scale 1", b"scale inf") + R8, "got inf"),
-    ("translate_nan", HEADER.replace(b"translate 0 0 0", b"translate 0 nan 0") + R8, "non-finite 'translate'"),
+    ("scale_zero", HEADER.replace(b"scale 1", b"scale 0") + R8, "'scale' must be positive and finite, got 0"),
+    ("scale_neg", HEADER.replace(b"scale 1", b"scale -2") + R8, "got -2"),
+    ("scale_nan", HEADER.replace(b"scale 1", b"scale nan") + R8, "non-numeric 'scale' value 'nan'"),
+    ("scale_inf", HEADER.replace(b"scale 1", b"scale inf") + R8, "non-numeric 'scale' value 'inf'"),
+    ("translate_nan", HEADER.replace(b"translate 0 0 0", b"translate 0 nan 0") + R8, "non-numeric 'translate' value 'nan'"),
     ("version3", HEADER.replace(b"#binvox 1", b"#binvox 3") + R8, "unknown version 3"),
     ("version_text", HEADER.replace(b"#binvox 1", b"#binvox one") + R8, "non-numeric version 'one'"),
     ("bad_magic", HEADER.replace(b"#binvox", b"#voxbin") + R8, "bad magic '#voxbin 1'"),
@@ -241,7 +241,22 @@ BAD = [  # name, content, text the one-line message must contain
     ("no_data_line", b"#binvox 1\ndim 2 2 2\ntranslate 0 0 0\nscale 1\n", "without a 'data' line"),
     ("unknown_key", HEADER.replace(b"scale 1\n", b"scale 1\ncolour red\n") + R8, "unknown header key 'colour'"),
     ("duplicate_key", HEADER.replace(b"scale 1\n", b"scale 1\nscale 2\n") + R8, "duplicate header key 'scale'"),
-    ("too_big", HEADER.replace(b"dim 2 2 2", b"dim 100000 100000 100000") + R8, "over the memory limit"),
+    ("too_big", HEADER.replace(b"dim 2 2 2", b"dim 100000 100000 100000") + R8, "over the grid memory budget"),
+    # only the format's decimal numbers: no Python-only syntax (1_0 would be 10), no hex, no inf/nan
+    ("scale_underscore", HEADER.replace(b"scale 1", b"scale 1_0") + R8, "non-numeric 'scale' value '1_0'"),
+    ("scale_hex", HEADER.replace(b"scale 1", b"scale 0x10") + R8, "non-numeric 'scale' value '0x10'"),
+    ("scale_infinity", HEADER.replace(b"scale 1", b"scale Infinity") + R8, "non-numeric 'scale' value 'Infinity'"),
+    ("translate_underscore", HEADER.replace(b"translate 0 0 0", b"translate 0 1_0 0") + R8,
+     "non-numeric 'translate' value '1_0'"),
+    ("dim_underscore", HEADER.replace(b"dim 2 2 2", b"dim 2_0 2_0 2_0") + R8, "non-numeric 'dim' value '2_0'"),
+    ("dim_unicode", HEADER.replace(b"dim 2 2 2", "dim \u0662 2 2".encode()) + R8, "non-numeric 'dim' value"),
+    ("version_underscore", HEADER.replace(b"#binvox 1", b"#binvox 0_1") + R8, "non-numeric version '0_1'"),
+    # numbers the format allows but the geometry cannot use: refused in one line (was OverflowError)
+    ("scale_subnormal", HEADER.replace(b"scale 1", b"scale 1e-320") + R8, "'scale' 1e-320: the voxel size 5e-321 m"),
+    ("scale_huge", HEADER.replace(b"scale 1", b"scale 1e400") + R8, "must be positive and finite, got 1e400"),
+    ("scale_far", HEADER.replace(b"scale 1", b"scale 1e30") + R8, "at most 1e+09 m"),
+    ("translate_huge", HEADER.replace(b"translate 0 0 0", b"translate 0 1e400 0") + R8, "overflows to infinity"),
+    ("translate_far", HEADER.replace(b"translate 0 0 0", b"translate 0 1e300 0") + R8, "within 1e+09 m"),
 ]
 
 
@@ -265,7 +280,7 @@ def test_memory_limit_refused_before_allocating(tmp_path):
     path = craft(tmp_path, "huge", HEADER.replace(b"dim 2 2 2", b"dim 100000 100000 100000") + R8)
     tracemalloc.start()
     try:
-        with pytest.raises(GridError, match=r"needs a dense grid of 2251799813685248 bytes \(side 131072\)"):
+        with pytest.raises(GridError, match=r"the dense 131072\^3 grid would allocate .* \(2251799813685248 bytes\)"):
             read_binvox(path)
         _, peak = tracemalloc.get_traced_memory()
     finally:
@@ -277,9 +292,16 @@ def test_memory_limit_is_the_padded_dense_size(tmp_path):
     data = bytes((0, 255)) * 128 + bytes((0, 128))  # 32768 free voxels
     path = craft(tmp_path, "d32", HEADER.replace(b"dim 2 2 2", b"dim 32 32 32") + data)
     assert read_binvox(path, memory_limit=32 ** 3)[0].resolution == 32
-    with pytest.raises(GridError, match="over the memory limit of 32767 bytes"):
+    with pytest.raises(GridError, match=r"over the grid memory budget of .* \(32767 bytes, VOXCEGAR_GRID_MEMORY_GB\)"):
         read_binvox(path, memory_limit=32 ** 3 - 1)
     # dim 20 pads to 32: the 32^3 grid is what must fit.
     path20 = craft(tmp_path, "d20", HEADER.replace(b"dim 2 2 2", b"dim 20 20 20") + bytes((0, 200)) * 40)
-    with pytest.raises(GridError, match=r"needs a dense grid of 32768 bytes \(side 32\)"):
+    with pytest.raises(GridError, match=r"the dense 32\^3 grid would allocate .* \(32768 bytes\)"):
         read_binvox(path20, memory_limit=20 ** 3)
+
+
+def test_decimal_numbers_as_binvox_writes_them(tmp_path):
+    """Signs, leading or trailing points and exponents are the format's; they read as written."""
+    content = HEADER.replace(b"translate 0 0 0", b"translate -1.5e-3 +2. .5").replace(b"scale 1", b"scale 2E+0") + R8
+    grid, _ = read_binvox(craft(tmp_path, "decimals", content))
+    assert grid.translate.tolist() == [-0.0015, 2.0, 0.5] and grid.scale == 2.0
