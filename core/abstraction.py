@@ -14,7 +14,7 @@ from typing import Iterator, NamedTuple
 
 import numpy as np
 
-from .grid import GridError, VoxelGrid, is_pow2, or_pool
+from .grid import GridError, VoxelGrid, check_memory, is_pow2, or_pool, pool_bytes
 
 
 class Leaf(NamedTuple):
@@ -39,6 +39,12 @@ class Abstraction:
         self.max_res = max_res
         self.base_res = base_res
         self.levels = [base_res << i for i in range((max_res // base_res).bit_length())]
+        # the Max grid (held), the coarser pyramid levels and the split bitmaps (r^3 bytes each for
+        # r < Max, together < 2 Max^3 / 7) and the largest pooling temporaries, before allocating
+        coarse = sum(r ** 3 for r in self.levels[:-1])
+        check_memory(max_res ** 3 + 2 * coarse + pool_bytes(max_res, 2),
+                     f"the abstraction of the {max_res}^3 Max grid (OR-pyramid and split bitmaps, "
+                     f"Base {base_res})")
         self.pyramid: dict[int, np.ndarray] = {max_res: max_grid.occupancy}
         for r in reversed(self.levels[:-1]):
             self.pyramid[r] = or_pool(self.pyramid[2 * r], 2)
@@ -127,6 +133,9 @@ class Abstraction:
     def export(self) -> tuple[np.ndarray, np.ndarray]:
         """The abstraction at Max-res: (values (M, M, M) bool, leaf resolution (M, M, M) int)."""
         m = self.max_res
+        # values (1 B/voxel) and res (4 B), and per level the upsampled mask, the upsampled pyramid, their
+        # AND and the np.repeat intermediates (at most 1 + 1/2 of the full size each): about 10 B/voxel
+        check_memory(m ** 3 + 10 * m ** 3, f"the Max-res export of the abstraction ({m}^3, for the figure)")
         values = np.zeros((m,) * 3, dtype=bool)
         res = np.zeros((m,) * 3, dtype=np.int32)
         for r, idx in self.leaves_by_level():
