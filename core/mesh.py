@@ -1,22 +1,25 @@
 """Triangle meshes (STL, OBJ, PLY, ... anything trimesh loads) -> a conservative voxel grid.
 
 Surface: a voxel is SOLID when any point of any triangle touches it (closed voxel, faces and edges
-included). The test is the exact separating-axis test of a triangle against a box (Akenine-Moeller:
-the 3 box axes, the triangle normal, the 9 edge x axis cross products), vectorised in numpy over
-(triangle, candidate voxel) pairs, the candidates being each triangle's bounding box. Computed in voxel
-units with the box's half-side enlarged from 0.5 to 0.5 + 1e-6, which is far more than the float
-rounding of the test (~1e-12 voxel at 1024^3), so rounding can only add voxels, never drop one.
-SAT with a zero axis (degenerate triangles) never separates, so degenerate triangles are kept too.
+included). The test is the separating-axis test of a triangle against a box (Akenine-Moeller: the 3 box
+axes, the normal, the 9 edge x axis products), vectorised in numpy over (triangle, candidate voxel)
+pairs, the candidates being each triangle's bounding box. Any axis proves separation, exact or not, so
+only the projections must be right: all three vertices are projected on every axis (a sliver's normal
+is rounding noise), and the box's half-side is 0.5 + 1e-6 + 8 u M (+ the caller's vertex error), which
+covers the float error of the projections (u = 2^-53, M the triangle's largest coordinate in voxels).
+Rounding can only add voxels, never drop one; degenerate triangles (segments, points) are kept too.
 
 Interior (``fill``, closed meshes only: watertight, or a union of closed bodies, every directed edge
-matched by its reverse): a voxel whose centre is inside is SOLID too. Found by ray
-parity along +z from each voxel column's centre. The xy point-in-triangle test runs in exact int64
-arithmetic on vertices snapped to a 1/Q-voxel lattice, with a symbolic perturbation of the column
-point (x + e, y + e^2) that decides the ties (a ray through an edge or a vertex is counted exactly
-once). Why snapping is harmless: a voxel the surface does not touch has its centre at least 0.5 voxel
-from the surface, and snapping moves the surface by at most sqrt(3)/(2Q) < 0.5 voxel, so the inside or
-outside of such a centre does not change; a voxel whose classification could change is a surface
-voxel and SOLID anyway. The same holds for the float rounding of the crossing's z.
+matched by its reverse): a voxel whose centre is inside (nonzero winding along +z, which includes odd
+parity) is SOLID too. The xy point-in-triangle test runs in exact integers (int64, or Python integers
+for vertices beyond 2^26 voxels) on vertices snapped to a 1/q-voxel lattice, with a symbolic
+perturbation of the column point (x + e, y + e^2) that decides the ties (a ray through an edge or a
+vertex is counted exactly once). Why snapping is harmless: a voxel the surface does not touch has its
+centre more than 0.5 voxel (per axis) from the surface, and snapping moves the surface by at most
+1/(2q) <= 1/16 voxel per axis, so the inside or outside of such a centre does not change; a voxel whose
+classification could change is a surface voxel and SOLID anyway. The same holds for the float rounding
+of the crossing's z while it is below 0.25 voxel; beyond (z over ~1e14 voxels) it is exact in fractions.
+The fill is never dropped silently: what it cannot do is refused with a GridError.
 
 Units: the mesh's own length unit is given (``units``); everything returned is metres.
 """
