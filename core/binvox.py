@@ -155,7 +155,7 @@ def read_binvox(path: str | os.PathLike, *, memory_limit: int = 4 * 2**30) -> tu
         nvox = n ** 3
         if side ** 3 > memory_limit:
             raise _err(path, f"'dim' {n} {n} {n}: the dense {side}^3 grid would allocate {size_text(side ** 3)} "
-                             f"({side ** 3} bytes), over the grid memory budget of {size_text(memory_limit)} "
+                             f"({side ** 3} bytes), over the grid memory limit of {size_text(memory_limit)} "
                              f"({memory_limit} bytes, VOXCEGAR_GRID_MEMORY_GB)")
         # the frame as padded (translate and the voxel size kept): refused before the data is read
         check_frame(translate, scale * side / n, side, os.fspath(path),

@@ -43,7 +43,7 @@ def check_memory(nbytes: float, what: str, limit: int | None = None) -> None:
     """Refuse, before allocating, ``nbytes`` for ``what`` ("FILE: KEY = VALUE: a 2048^3 grid") over the budget."""
     limit = grid_memory_limit() if limit is None else limit
     if nbytes > limit:
-        raise GridError(f"{what} would allocate {size_text(nbytes)}, over the grid memory budget of "
+        raise GridError(f"{what} would allocate {size_text(nbytes)}, over the grid memory limit of "
                         f"{size_text(limit)} (VOXCEGAR_GRID_MEMORY_GB)")
 
 

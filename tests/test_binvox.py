@@ -241,7 +241,7 @@ BAD = [  # name, content, text the one-line message must contain
     ("no_data_line", b"#binvox 1\ndim 2 2 2\ntranslate 0 0 0\nscale 1\n", "without a 'data' line"),
     ("unknown_key", HEADER.replace(b"scale 1\n", b"scale 1\ncolour red\n") + R8, "unknown header key 'colour'"),
     ("duplicate_key", HEADER.replace(b"scale 1\n", b"scale 1\nscale 2\n") + R8, "duplicate header key 'scale'"),
-    ("too_big", HEADER.replace(b"dim 2 2 2", b"dim 100000 100000 100000") + R8, "over the grid memory budget"),
+    ("too_big", HEADER.replace(b"dim 2 2 2", b"dim 100000 100000 100000") + R8, "over the grid memory limit"),
     # only the format's decimal numbers: no Python-only syntax (1_0 would be 10), no hex, no inf/nan
     ("scale_underscore", HEADER.replace(b"scale 1", b"scale 1_0") + R8, "non-numeric 'scale' value '1_0'"),
     ("scale_hex", HEADER.replace(b"scale 1", b"scale 0x10") + R8, "non-numeric 'scale' value '0x10'"),
@@ -292,7 +292,7 @@ def test_memory_limit_is_the_padded_dense_size(tmp_path):
     data = bytes((0, 255)) * 128 + bytes((0, 128))  # 32768 free voxels
     path = craft(tmp_path, "d32", HEADER.replace(b"dim 2 2 2", b"dim 32 32 32") + data)
     assert read_binvox(path, memory_limit=32 ** 3)[0].resolution == 32
-    with pytest.raises(GridError, match=r"over the grid memory budget of .* \(32767 bytes, VOXCEGAR_GRID_MEMORY_GB\)"):
+    with pytest.raises(GridError, match=r"over the grid memory limit of .* \(32767 bytes, VOXCEGAR_GRID_MEMORY_GB\)"):
         read_binvox(path, memory_limit=32 ** 3 - 1)
     # dim 20 pads to 32: the 32^3 grid is what must fit.
     path20 = craft(tmp_path, "d20", HEADER.replace(b"dim 2 2 2", b"dim 20 20 20") + bytes((0, 200)) * 40)
