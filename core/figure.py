@@ -114,9 +114,11 @@ def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
         ax.scatter(*start, color="#1f77b4", marker="o", s=25, zorder=6)
         note = ""
         if it is not None and it.pose is not None:
-            p = graph.positions[it.pose]
+            # the loop's own copy knows the poses its motion refinement added
+            refined_graph = getattr(outcome, "graph", None) or graph
+            p = refined_graph.positions[it.pose]
             ax.scatter(*p, color="red", marker="*", s=160, edgecolors="black", linewidths=0.5, zorder=10)
-            for centre, radius in _spheres(problem.stencil, it.pose, lo, vs):
+            for centre, radius in _spheres(getattr(outcome, "stencil", None) or problem.stencil, it.pose):
                 _sphere(ax, centre, radius)
             if it.hit:
                 hlo, hhi = (np.asarray(v, dtype=float) for v in it.hit["box"])
@@ -167,15 +169,6 @@ def _box_edges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.array([[c[a], c[b]] for a, b in _EDGES])
 
 
-def _spheres(stencil: Any, pose: int, lo: np.ndarray, vs: float) -> list[tuple[np.ndarray, float]]:
-    """(centre (3,) metres, inflated radius metres) of each gripper sphere at ``pose`` (centre to 1/Q voxel)."""
-    radii = getattr(stencil, "inflated_radii", None) or [getattr(stencil, "inflated_radius")]
-    cv = np.asarray(stencil.centre_voxel).reshape(-1, stencil.n_poses, 3)
-    sub = np.asarray(stencil.subcell).reshape(-1, stencil.n_poses, 3)
-    return [(lo + (cv[s, pose] + (sub[s, pose] + 0.5) / stencil.q) * vs, float(radii[s])) for s in range(len(cv))]
-
-
-def _sphere(ax: Any, centre: np.ndarray, radius: float, colour: Optional[str] = "red") -> None:
-    u, v = np.mgrid[0:2 * np.pi:16j, 0:np.pi:9j]
-    ax.plot_wireframe(centre[0] + radius * np.cos(u) * np.sin(v), centre[1] + radius * np.sin(u) * np.sin(v),
-                      centre[2] + radius * np.cos(v), color=colour, linewidth=0.4, alpha=0.7, zorder=8)
+def _spheres(stencil: Any, pose: int) -> list[tuple[np.ndarray, float]]:
+    """(centre (3,) metres, inflated radius metres) of each gripper sphere at ``pose``."""
+    return stencil.sphere_centres(pose)

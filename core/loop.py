@@ -23,7 +23,7 @@ from .geometry import Stencil, union_rows
 from .grid import VoxelGrid
 from .model import size_of
 from .motion import PoseGraph, build_pose_graph
-from .refine import RefineContext, Refiner
+from .refine import RefineContext, RefinePlan, Refiner
 from .result import BackendError, CheckResult, Verdict, replay
 from .scenario import Scenario
 
@@ -157,12 +157,13 @@ def leaf_dict(abstraction: Abstraction, leaf) -> dict[str, Any]:
 _leaf_dict = leaf_dict  # the old private name
 
 
-def _plugin_error(kind: str, obj: Any, exc: Exception) -> Exception:
-    """An exception raised inside a plugin, as a PluginError naming the plugin (exit 4)."""
+def _plugin_error(during: str, obj: Any, exc: Exception) -> Exception:
+    """An exception raised inside a third-party plugin becomes a PluginError naming it (exit 4);
+    inside a built-in it is our own bug and stays what it is (exit 6)."""
     from . import plugins
-    origin = getattr(plugins, "origin", None)
-    who = origin(obj) if origin else f"{kind} {getattr(obj, 'name', type(obj).__name__)!r}"
-    return plugins.PluginError(f"{who} failed: {type(exc).__name__}: {exc}")
+    if plugins.is_builtin(obj):
+        return exc
+    return plugins.failure(obj, during, exc)
 
 
 def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding, base: int, *,
@@ -212,8 +213,8 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             it.verdict = "error"
             out.iterations.append(it)
             return _finish(out, t0, reason=f"backend {backend.name} failed: {exc}")
-        except Exception as exc:  # a bug inside the plugin, not ours: name it
-            raise _plugin_error("backend", backend, exc) from exc
+        except Exception as exc:  # a bug inside a plugin: name it
+            raise _plugin_error("check", backend, exc) from exc
         it.seconds = time.perf_counter() - tc
         it.stats = dict(res.stats)
         it.verdict = res.verdict.value
@@ -248,7 +249,9 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             try:
                 plan = refiner.plan(RefineContext(a, cex, stencil))
             except Exception as exc:
-                raise _plugin_error("strategy", refiner, exc) from exc
+                raise _plugin_error("plan", refiner, exc) from exc
+            if not isinstance(plan, RefinePlan):
+                raise _plugin_error("plan", refiner, TypeError(f"returned {type(plan).__name__}, not a RefinePlan"))
             if not plan.real:
                 if not plan.leaves:
                     return _finish(out, t0, reason=f"strategy {refiner.name!r} returned an empty refinement plan "
@@ -267,6 +270,10 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                 out.verdict = Verdict.UNSAFE
                 out.real_voxel = cex.contact.voxel  # type: ignore[union-attr]
                 return _finish(out, t0)
+            if not len(_solid_in_leaf(cex, a)):
+                return _finish(out, t0, reason=f"strategy {refiner.name!r} declared a spurious counterexample real "
+                                               f"({plan.why}), but no voxel the pose touches in the hit leaf is "
+                                               f"SOLID at Max-resolution")
         # a SOLID Max voxel is hit, but the exact robot does not touch it: refine the motion
         why = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
         if isinstance(why, str):
@@ -290,11 +297,12 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
         it.motion.append({"kind": "exact", "pose": p, "rows": len(loose)})
         return envelope  # exact rows touch fewer voxels: the envelope stays a cover
     h = graph.inflation()
-    gap = _miss_distance(graph, stencil, g, p, cex.probe_voxel)
+    solid = cex.max_voxels if len(cex.max_voxels) else np.array([cex.probe_voxel])
+    gap, voxel = _miss_distance(graph, stencil, g, p, solid)
     seg = graph.segment_names[int(graph.segment_of[p])]
     if h[p] <= tolerance:
         return (f"within {max(gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} (Max-res voxel "
-                f"{list(cex.probe_voxel)}); the motion steps there are below {tolerance:g} m after "
+                f"{list(voxel)}); the motion steps there are below {tolerance:g} m after "
                 f"motion refinement, so neither contact nor clearance could be shown")
     n_before = graph.n_poses
     new = graph.split_around(p)
@@ -311,21 +319,35 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     return union_rows(envelope, more, g.resolution)
 
 
-def _miss_distance(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, pose: int, voxel: tuple[int, int, int]) -> float:
-    """How far (metres) the exact robot stays from ``voxel`` on the steps into and out of ``pose``,
-    beyond radius + clearance (the smallest over the spheres and those steps)."""
+def _solid_in_leaf(cex: Counterexample, a: Optional[Abstraction]) -> np.ndarray:
+    """(n, 3): the Max voxels the pose touches that are SOLID, inside the hit leaf (all of them if ``a`` is None)."""
+    v = cex.max_voxels
+    if a is None or not len(v):
+        return v
+    s = a.max_res // cex.leaf.res
+    return v[(v // s == np.asarray(cex.leaf.index)).all(axis=1)]
+
+
+def _miss_distance(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, pose: int,
+                   voxels: np.ndarray) -> tuple[float, tuple[int, int, int]]:
+    """How far (metres) the exact robot stays from the nearest of ``voxels`` (n, 3) on the half-steps
+    into and out of ``pose`` (the part its inflation covers), beyond radius + clearance; and that voxel."""
     from .contact import segment_box_distance
-    lo = g.translate + np.asarray(voxel) * g.voxel_size
+    lo = g.translate + np.asarray(voxels, dtype=float).reshape(-1, 3) * g.voxel_size
     hi = lo + g.voxel_size
-    ends = [q for q in graph.successors[pose]] + [q for q, succ in enumerate(graph.successors) if pose in succ]
-    best = np.inf
+    ends = list(graph.successors[pose]) + [q for q, succ in enumerate(graph.successors) if pose in succ]
+    best, which = np.inf, 0
     for off, r in zip(stencil.offsets_m, stencil.radii):
         a = graph.positions[pose] + np.asarray(off)
         for q in ends or [pose]:
             b = graph.positions[q] + np.asarray(off)
-            d, _ = segment_box_distance(a, 0.5 * (a + b), lo[None], hi[None])
-            best = min(best, float(d[0]) - r - stencil.clearance)
-    return best
+            d, _ = segment_box_distance(a, 0.5 * (a + b), lo, hi)
+            k = int(np.argmin(d))
+            if float(d[k]) - r - stencil.clearance < best:
+                best, which = float(d[k]) - r - stencil.clearance, k
+    return best, tuple(int(v) for v in np.asarray(voxels).reshape(-1, 3)[which])  # type: ignore[return-value]
+
+
 def _leaves_in_model(view: EnvView) -> int:
     return len(view.envelope_leaves())
 

@@ -104,7 +104,7 @@ def test_near_miss_stays_safe_with_every_strategy():
 WALL = """
     name = "straight into a block"
     [environment]
-    boxes = [{min = [1.0, 1.0, 1.0], max = [1.6, 1.6, 1.6], name = "block"}]
+    boxes = [{min = [0.85, 0.85, 0.85], max = [1.6, 1.6, 1.6], name = "block"}]  # SOLID at Max 16 from 0.8: one leaf at Base 2
     bounds = {min = [0.0, 0.0, 0.0], size = 1.6}
     resolution = 16
     [robot]
