@@ -172,3 +172,9 @@ def _box_edges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 def _spheres(stencil: Any, pose: int) -> list[tuple[np.ndarray, float]]:
     """(centre (3,) metres, inflated radius metres) of each gripper sphere at ``pose``."""
     return stencil.sphere_centres(pose)
+
+
+def _sphere(ax: Any, centre: np.ndarray, radius: float, colour: Optional[str] = "red") -> None:
+    u, v = np.mgrid[0:2 * np.pi:16j, 0:np.pi:9j]
+    ax.plot_wireframe(centre[0] + radius * np.cos(u) * np.sin(v), centre[1] + radius * np.sin(u) * np.sin(v),
+                      centre[2] + radius * np.cos(v), color=colour, linewidth=0.4, alpha=0.7, zorder=8)
