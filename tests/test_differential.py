@@ -30,7 +30,7 @@ import oracle as O  # tests/ is on sys.path (no __init__.py: pytest's rootdir-re
 N_SCENES = 150
 SEED = 20261215
 SUBSET_EVERY = 10
-TIMEOUT = 10.0
+TIMEOUT = 8.0
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "pick_and_place"
 
@@ -234,3 +234,22 @@ def test_campaign_covers_the_space(campaign):
     assert sum(r["contact"] for r in rows) >= 0.2 * len(rows)
     assert sum(not r["contact"] for r in rows) >= 0.2 * len(rows)
     assert math.isfinite(sum(r["margin"] for r in rows))
+
+
+def test_oracle_self_check():
+    """The oracle's closed form never exceeds a dense sampling of the motion, and float agrees with exact."""
+    rng = np.random.default_rng(3)
+    ts = np.linspace(0, 1, 5001)
+    for it in range(100):
+        a = rng.uniform(-1, 1, 3)
+        b = a + rng.uniform(-1, 1, 3) * rng.choice([0, 0.01, 1])
+        lo = rng.uniform(-1, 1, (4, 3))
+        hi = lo + rng.uniform(0, 0.5, (4, 3))
+        f, _ = O.piece_min_sq_float(a, b, lo, hi)
+        p = a[None] + ts[:, None] * (b - a)[None]
+        for k in range(4):
+            g = np.maximum(np.maximum(lo[k] - p, 0), p - hi[k])
+            assert f[k] <= (g * g).sum(1).min() + 1e-14
+            if it < 25:
+                e = O.piece_min_sq_exact(a.tolist(), b.tolist(), lo[k].tolist(), hi[k].tolist())
+                assert abs(float(e) - f[k]) <= 1e-14
