@@ -799,6 +799,9 @@ def generate(rng: np.random.Generator, i: int, *, max_res=(4, 8, 16, 32), kinds=
             boxes = [(lo, [min(u, b + size) for u, b in zip(hi, bmin)]) for lo, hi in boxes]
             boxes = [(lo, hi) for lo, hi in boxes if all(u > l for l, u in zip(lo, hi))] or \
                     [([bmin[a] + size / 2 for a in range(3)], [bmin[a] + size / 2 + h for a in range(3)])]
+        if kind == "mesh":  # STL stores float32: the truth is the box the file holds
+            boxes = [(np.float32(lo).astype(float).tolist(), np.float32(hi).astype(float).tolist())
+                     for lo, hi in boxes]
         full = boxes_truth(boxes, bmin, size, R)
         if kind == "boxes":
             env = ("boxes = [" + ", ".join(f"{{min = {_v(lo)}, max = {_v(hi)}}}" for lo, hi in boxes) + "]\n"
