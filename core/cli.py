@@ -160,7 +160,7 @@ def _verify(args: argparse.Namespace) -> int:
     if args.figure:
         _need("matplotlib", "--figure", "figures")
 
-    grid, notes = load_grid(scenario.environment)
+    grid, notes = load_grid(scenario.environment, source=str(args.scenario))
     src = "command line" if args.max is not None else args.scenario
     grid, more = max_grid(grid, cfg["max"], src)
     notes += more
@@ -423,7 +423,7 @@ def _sweep(args: argparse.Namespace) -> int:
         raise _InputError(f"command line: --timeout-per-run = {args.timeout_per_run}: must be positive")
     if args.jobs < 1:
         raise _InputError(f"command line: --jobs = {args.jobs}: must be at least 1")
-    grid, _ = load_grid(scenario.environment)
+    grid, _ = load_grid(scenario.environment, source=str(args.scenario))
     res = cfg["max"] or grid.resolution  # default top: the scenario's verify.max, else the grid's resolution
     maxes = _int_list(args.max, "--max") if args.max else [1 << i for i in range(1, res.bit_length()) if 1 << i <= res]
     # default bases: every power of two from 2 up to the largest Max (only pairs with base <= max run)

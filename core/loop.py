@@ -22,14 +22,14 @@ from .encode import EnvView, Encoding, build_model
 from .geometry import Stencil, union_rows
 from .grid import VoxelGrid
 from .model import size_of
-from .motion import PoseGraph, build_pose_graph
+from .motion import MAX_POSES, PoseGraph, build_pose_graph
 from .refine import RefineContext, RefinePlan, Refiner
 from .result import BackendError, CheckResult, Verdict, replay
 from .scenario import Scenario
 
 
 #: motion refinement stops when a pose's inflation is below this (metres): the hit is then UNKNOWN
-MOTION_TOLERANCE = 1e-6
+MOTION_TOLERANCE = 1e-4
 
 
 class PrepareTimeout(Exception):
@@ -102,7 +102,7 @@ def load_problem(path: "str | Path", max_res: Optional[int]) -> Problem:
     from .scenario import load_scenario
 
     scenario = load_scenario(path)
-    grid, notes = load_grid(scenario.environment)
+    grid, notes = load_grid(scenario.environment, source=str(path))
     grid, more = max_grid(grid, max_res, str(path))
     problem = prepare(scenario, grid)
     notes, warnings = split_warnings(notes + more)
@@ -284,12 +284,17 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
 
 def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
                    cex: Counterexample, it: Iteration, tolerance: float) -> "np.ndarray | str":
-    """Behavioural refinement at the counterexample's pose; the new envelope, or why it cannot go on.
+    """Behavioural refinement after a SOLID Max voxel was hit without an exact contact; returns the
+    new envelope, or why it cannot go on.
 
-    If the sphere row's sub-voxel test was loose for the hit voxel, the pose's rows become exact;
-    else the steps into and out of the pose are cut in half (its inflation halves)."""
+    If the pose's sub-voxel test was loose there, its rows become exact. Else the motion is resampled,
+    once for the whole behaviour: every step whose half-length reaches its exact margin ``g`` (how far
+    its robot stays beyond radius + clearance from every SOLID voxel) is cut into parts shorter than
+    ``2 g``, so the inflation of every pose on it stays below ``g`` (docs/geometry.md). Steps with a
+    contact (``g <= 0``) into or out of the counterexample's pose are halved, so that pose progresses.
+    """
     g = problem.grid
-    p, s = cex.pose, cex.sphere
+    p = cex.pose
     occ = g.occupancy
     loose = stencil.loose_rows(np.array([p]), occ)
     if loose:
@@ -297,26 +302,84 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
         it.motion.append({"kind": "exact", "pose": p, "rows": len(loose)})
         return envelope  # exact rows touch fewer voxels: the envelope stays a cover
     h = graph.inflation()
-    solid = cex.max_voxels if len(cex.max_voxels) else np.array([cex.probe_voxel])
-    gap, voxel = _miss_distance(graph, stencil, g, p, solid)
-    seg = graph.segment_names[int(graph.segment_of[p])]
-    if h[p] <= tolerance:
-        return (f"within {max(gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} (Max-res voxel "
-                f"{list(voxel)}); the motion steps there are below {tolerance:g} m after "
-                f"motion refinement, so neither contact nor clearance could be shown")
+    hit_poses = _poses_touching_solid(stencil, occ)
+    parts: dict[tuple[int, int], int] = {}
+    focus_gap, focus_voxel = np.inf, cex.probe_voxel
+    edges = graph.edges_of(hit_poses)
+    margin: dict[tuple[int, int], tuple[float, tuple[int, int, int], float]] = {}
+    pose_margin: dict[int, float] = {}
+    for (a, b) in edges:
+        length = float(np.linalg.norm(graph.positions[b] - graph.positions[a]))
+        gap, voxel = _edge_margin(graph, stencil, g, a, b, 0.5 * length)
+        margin[(a, b)] = (gap, voxel, length)
+        for q in (a, b):
+            pose_margin[q] = min(pose_margin.get(q, np.inf), gap)
+        if p in (a, b) and gap < focus_gap:
+            focus_gap, focus_voxel = gap, voxel
+    for (a, b), (gap, _, length) in margin.items():
+        # a pose's inflation is its longest half-step: keep each below its ends' smallest margin (an end
+        # with a contact step keeps that step's inflation: its hits are real contacts of some run)
+        if gap > 0:
+            m = min(v for v in (pose_margin[a], pose_margin[b], gap) if v > 0)
+            if 0.5 * length >= 0.95 * m and m >= tolerance:
+                parts[(a, b)] = int(np.floor(length / (1.9 * m))) + 1
+        elif p in (a, b):
+            parts[(a, b)] = 2
+    if not any(p in e for e in parts):
+        seg = graph.segment_names[int(graph.segment_of[p])]
+        return (f"within {max(focus_gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} "
+                f"(Max-res voxel {list(focus_voxel)}): below the motion tolerance of {tolerance:g} m, so neither "
+                f"contact nor clearance can be shown")
+    added = sum(k - 1 for k in parts.values())
+    if graph.n_poses + added > MAX_POSES:
+        return (f"motion refinement would need {graph.n_poses + added} poses (over the limit of {MAX_POSES}) to "
+                f"resolve near misses around pose {p}")
     n_before = graph.n_poses
-    new = graph.split_around(p)
+    new = graph.resample(parts)
     h2 = graph.inflation()
     stencil.add_poses(graph.positions[n_before:], h2[n_before:])
     changed = np.flatnonzero(h2[:n_before] != h[:n_before])
     if len(changed):
         stencil.set_inflation(changed, h2[changed])
         stencil.make_exact(stencil.loose_rows(changed, occ))  # a smaller radius can make a row loose
-    it.motion.append({"kind": "motion", "pose": p, "segment": seg, "inflation": [round(float(h[p]), 9),
-                      round(float(h2[p]), 9)], "poses_added": len(new), "miss_distance": round(float(gap), 9)})
+    seg = graph.segment_names[int(graph.segment_of[p])]
+    it.motion.append({"kind": "motion", "pose": p, "segment": seg, "steps_cut": len(parts), "poses_added": len(new),
+                      "inflation": [round(float(h[p]), 9), round(float(h2[p]), 9)],
+                      "miss_distance": round(float(focus_gap), 9)})
     # the old envelope stays a cover of the old poses (their inflation only shrank); add the new poses'
     more = stencil.envelope(np.array(new), occupancy=occ)
     return union_rows(envelope, more, g.resolution)
+
+
+def _poses_touching_solid(stencil: Stencil, occ: np.ndarray) -> np.ndarray:
+    """Poses whose (inflated) spheres touch a SOLID voxel of the Max grid ``occ``."""
+    out = []
+    chunk = stencil.chunk_poses()
+    for start in range(0, stencil.n_poses, chunk):
+        p, v = stencil.touched_many(np.arange(start, min(start + chunk, stencil.n_poses)))
+        out.append(np.unique(p[occ[v[:, 0], v[:, 1], v[:, 2]]]))
+    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+
+
+def _edge_margin(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, a: int, b: int,
+                 reach: float) -> tuple[float, tuple[int, int, int]]:
+    """How far (metres) the exact robot moving a -> b stays beyond radius + clearance from every SOLID
+    Max voxel (negative: a contact), looking up to ``reach`` beyond; and the nearest voxel."""
+    from .contact import segment_box_distance, solid_voxels_near
+    best, which = np.inf, (0, 0, 0)
+    for off, r in zip(stencil.offsets_m, stencil.radii):
+        pa, pb = graph.positions[a] + np.asarray(off), graph.positions[b] + np.asarray(off)
+        far = r + stencil.clearance + reach + g.voxel_size
+        vox = solid_voxels_near(g.occupancy, g.translate, g.voxel_size, np.minimum(pa, pb) - far,
+                                np.maximum(pa, pb) + far)
+        if not len(vox):
+            continue
+        lo = g.translate + vox * g.voxel_size
+        d, _ = segment_box_distance(pa, pb, lo, lo + g.voxel_size)
+        k = int(np.argmin(d))
+        if float(d[k]) - r - stencil.clearance < best:
+            best, which = float(d[k]) - r - stencil.clearance, tuple(int(v) for v in vox[k])
+    return best, which  # type: ignore[return-value]
 
 
 def _solid_in_leaf(cex: Counterexample, a: Optional[Abstraction]) -> np.ndarray:
@@ -326,26 +389,6 @@ def _solid_in_leaf(cex: Counterexample, a: Optional[Abstraction]) -> np.ndarray:
         return v
     s = a.max_res // cex.leaf.res
     return v[(v // s == np.asarray(cex.leaf.index)).all(axis=1)]
-
-
-def _miss_distance(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, pose: int,
-                   voxels: np.ndarray) -> tuple[float, tuple[int, int, int]]:
-    """How far (metres) the exact robot stays from the nearest of ``voxels`` (n, 3) on the half-steps
-    into and out of ``pose`` (the part its inflation covers), beyond radius + clearance; and that voxel."""
-    from .contact import segment_box_distance
-    lo = g.translate + np.asarray(voxels, dtype=float).reshape(-1, 3) * g.voxel_size
-    hi = lo + g.voxel_size
-    ends = list(graph.successors[pose]) + [q for q, succ in enumerate(graph.successors) if pose in succ]
-    best, which = np.inf, 0
-    for off, r in zip(stencil.offsets_m, stencil.radii):
-        a = graph.positions[pose] + np.asarray(off)
-        for q in ends or [pose]:
-            b = graph.positions[q] + np.asarray(off)
-            d, _ = segment_box_distance(a, 0.5 * (a + b), lo, hi)
-            k = int(np.argmin(d))
-            if float(d[k]) - r - stencil.clearance < best:
-                best, which = float(d[k]) - r - stencil.clearance, k
-    return best, tuple(int(v) for v in np.asarray(voxels).reshape(-1, 3)[which])  # type: ignore[return-value]
 
 
 def _leaves_in_model(view: EnvView) -> int:

@@ -88,37 +88,38 @@ class PoseGraph:
                 h[q] = max(h[q], half)
         return h
 
-    def split_around(self, pose: int) -> list[int]:
-        """Motion refinement: cut every step into or out of ``pose`` at its midpoint, in place.
+    def edges_of(self, poses: "Sequence[int]") -> list[tuple[int, int]]:
+        """The steps (p, q), p != q, into or out of any of ``poses``, each once, in id order."""
+        want = set(int(p) for p in poses)
+        out = {(p, q) for p, succ in enumerate(self.successors) for q in succ
+               if q != p and (p in want or q in want)}
+        return sorted(out)
 
-        The new poses get the next free ids (existing ids never change); a midpoint belongs to the
-        segment of the step's target pose. Returns the ids of the new poses."""
-        new: list[int] = []
-        pos = [self.positions]
-        seg = [self.segment_of]
-        succ = self.successors
+    def resample(self, parts: "Mapping[tuple[int, int], int]") -> list[int]:
+        """Motion refinement: cut each step (p, q) into ``parts[(p, q)]`` equal steps, in place.
+
+        The new poses lie on the straight step and get the next free ids (existing ids never change);
+        they belong to the segment of the step's target pose. Returns the ids of the new poses."""
+        pos, seg, new = [self.positions], [self.segment_of], []
         n = self.n_poses
-
-        def midpoint(p: int, q: int) -> int:
-            nonlocal n
-            pos.append(0.5 * (self.positions[p] + self.positions[q])[None, :])
-            seg.append(np.array([self.segment_of[q]]))
-            succ.append((q,))
-            new.append(n)
-            n += 1
-            return n - 1
-
-        for p in range(len(succ)):
-            if p == pose:
+        for (p, q), k in sorted(parts.items()):
+            if k < 2 or q not in self.successors[p]:
                 continue
-            if pose in succ[p] and p < self.n_poses:
-                if np.any(self.positions[p] != self.positions[pose]):
-                    succ[p] = tuple(midpoint(p, pose) if q == pose else q for q in succ[p])
-        succ[pose] = tuple(midpoint(pose, q) if q != pose and np.any(self.positions[q] != self.positions[pose])
-                           else q for q in succ[pose])
+            t = np.arange(1, k, dtype=float)[:, None] / k
+            pos.append(self.positions[p] + t * (self.positions[q] - self.positions[p]))
+            seg.append(np.full(k - 1, self.segment_of[q]))
+            ids = list(range(n, n + k - 1))
+            self.successors[p] = tuple(ids[0] if s == q else s for s in self.successors[p])
+            self.successors.extend([(i + 1,) for i in ids[:-1]] + [(q,)])
+            new += ids
+            n += k - 1
         self.positions = np.concatenate(pos)
         self.segment_of = np.concatenate(seg)
         return new
+
+    def split_around(self, pose: int) -> list[int]:
+        """Cut every step into or out of ``pose`` at its midpoint (its inflation halves)."""
+        return self.resample({e: 2 for e in self.edges_of([pose])})
 
     def copy(self) -> "PoseGraph":
         return PoseGraph(self.positions.copy(), self.segment_of.copy(), list(self.segment_names),

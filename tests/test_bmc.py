@@ -24,8 +24,9 @@ UNSAFE_CORPUS = [c for c in CORPUS if c[2] is Verdict.UNSAFE]
 
 def _need(solver: str) -> None:
     if solver not in installed_solvers():
-        pytest.skip(f"pySMT solver {solver} is not installed (pip install {solver}"
-                    f"{'-solver' if solver == 'z3' else ''})")
+        from conftest import missing
+        missing(f"pySMT solver {solver} is not installed (pip install {solver}"
+                f"{'-solver' if solver == 'z3' else ''})")
 
 
 # ---------------------------------------------------------------- translation semantics
@@ -269,8 +270,6 @@ def test_bad_option_values_are_refused():
 def _examples():
     from conftest import EXAMPLES
     pp = EXAMPLES / "pick_and_place"
-    if not (pp / "collision.toml").exists():
-        pytest.skip("examples/pick_and_place is absent")
     from workflow import verify
     return pp, verify
 

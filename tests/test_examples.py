@@ -88,9 +88,8 @@ def test_every_backend_agrees_with_explicit(backend, scenario, base, max_res):
 @pytest.mark.parametrize("max_res", [16, 64, 128])
 def test_the_cell_as_a_mesh_gives_the_same_answers(direct_collision, max_res):
     """cell.stl holds the same boxes as cell.binvox: the mesh path must agree with the grid path."""
-    import os
-    if os.environ.get("CI") != "true":
-        pytest.importorskip("trimesh", reason="the mesh extra is not installed")
+    from conftest import need
+    need("trimesh")
     o = verify(PP / "collision_mesh.toml", base=max_res, max_res=max_res)
     d = direct_collision[max_res]
     assert o.verdict is Verdict.UNSAFE

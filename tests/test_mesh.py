@@ -25,13 +25,8 @@ MESHES = ("1002_tray_bottom.STL", "box.STL", "featuretype.STL", "teapot.stl")
 @pytest.fixture
 def tm():
     """trimesh, or a skip with the reason (a failure under CI, which installs the mesh extra)."""
-    try:
-        import trimesh
-    except ImportError:
-        if os.environ.get("CI") == "true":
-            pytest.fail("trimesh must be installed under CI (pip install -e '.[mesh]')")
-        pytest.skip("trimesh not installed: pip install 'voxcegar[mesh]'")
-    return trimesh
+    from conftest import need
+    return need("trimesh")
 
 
 @pytest.fixture
@@ -393,7 +388,8 @@ def test_cli_without_trimesh_says_how_to_install(tmp_path, meshes):
 
 def test_overlapping_closed_bodies_fill_their_overlap(tmp_path):
     """Parity alone would call the overlap of two boxes outside; the winding rule keeps it SOLID."""
-    trimesh = pytest.importorskip("trimesh")
+    from conftest import need
+    trimesh = need("trimesh")
     from voxcegar.core.mesh import voxelize_mesh
     a = trimesh.creation.box(extents=(0.6, 0.6, 0.6))
     b = trimesh.creation.box(extents=(0.6, 0.6, 0.6))

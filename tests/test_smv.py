@@ -242,14 +242,11 @@ def test_unreachable_out_of_range_is_fine(nusmv):
 
 
 def test_encoder_model_agrees(nusmv):
-    pytest.importorskip("voxcegar.core.encode")
     from voxcegar.core import plugins
     from voxcegar.core.abstraction import Abstraction
     from voxcegar.core.encode import EnvView, build_model
     from voxcegar.core.loop import load_problem
     scen = Path(__file__).resolve().parents[1] / "examples" / "pick_and_place" / "collision.toml"
-    if not scen.exists():
-        pytest.skip("examples/pick_and_place/collision.toml is absent")
     problem = load_problem(scen, 16)
     for enc in ("boxes", "flat"):
         view = EnvView(Abstraction(problem.grid, 4), problem.envelope)
@@ -507,7 +504,8 @@ def test_install_idempotent(tmp_path):
 def test_install_real_second_call_is_fast(nusmv):
     path, how = nusmv.find_binary()
     if how != "install location":
-        pytest.skip(f"NuSMV found via {how}, not the install location")
+        from conftest import missing
+        missing(f"NuSMV found via {how}, not the install location (.ci/run installs it there)")
     t0 = time.perf_counter()
     assert str(nusmv_install.install_nusmv(progress=lambda m: None)) == path
     assert time.perf_counter() - t0 < 0.5

@@ -77,7 +77,8 @@ def test_fill_with_a_far_vertex_matches_the_exact_inside_test(far):
 def test_fill_of_a_huge_slanted_box_around_the_grid():
     """A closed box 1e13 voxels wide, rotated, enclosing the whole grid: every voxel is inside."""
     n = 8
-    trimesh = pytest.importorskip("trimesh")
+    from conftest import need
+    trimesh = need("trimesh")
     box = trimesh.creation.box(extents=[2e13, 2e13, 2e13])
     rot = trimesh.transformations.rotation_matrix(0.3, [1, 2, 3])
     box.apply_transform(rot)
@@ -100,7 +101,8 @@ def _far_tetra_obj(path: Path, far_m: float) -> np.ndarray:
 
 def test_a_motion_inside_a_far_reaching_closed_mesh_collides(tmp_path):
     """Inside the closed solid, far from its surface: UNSAFE (it used to be SAFE with only a note)."""
-    pytest.importorskip("trimesh")
+    from conftest import need
+    need("trimesh")
     tet = _far_tetra_obj(tmp_path / "far.obj", 1e11)
     a, b = [0.45, 0.45, 0.8], [0.55, 0.5, 0.85]
     for p in (a, b):  # the motion is inside the tetrahedron, by the exact test

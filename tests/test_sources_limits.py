@@ -124,7 +124,8 @@ def test_boxes_at_a_huge_resolution_are_refused(tmp_path, res, size):
 
 @pytest.mark.parametrize("res, size", [(2048, "8.1 GiB"), (4096, "64.1 GiB")])  # the grid + 100 MiB work space
 def test_mesh_at_a_huge_resolution_is_refused(tmp_path, res, size):
-    pytest.importorskip("trimesh")
+    from conftest import need
+    need("trimesh")
     (tmp_path / "tri.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     scen = scenario(tmp_path, f'mesh = "tri.obj"\nresolution = {res}')
     assert_refused(run_verify(scen), str(tmp_path / "tri.obj"), f"resolution = {res}", f"{res}^3", size)

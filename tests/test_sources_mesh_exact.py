@@ -205,7 +205,8 @@ def _sliver_obj(path: Path) -> np.ndarray:
 
 def test_sliver_triangle_has_a_noisy_normal(tmp_path):
     """The scene below is the case in point: trimesh reads the vertices bit-exactly, the normal is noise."""
-    trimesh = pytest.importorskip("trimesh")
+    from conftest import need
+    trimesh = need("trimesh")
     v = _sliver_obj(tmp_path / "s.obj")
     m = trimesh.load(str(tmp_path / "s.obj"), force="mesh", process=False)
     assert np.array_equal(np.asarray(m.triangles)[0], v)
@@ -216,7 +217,8 @@ def test_sliver_triangle_has_a_noisy_normal(tmp_path):
 
 def test_a_motion_through_a_sliver_collides(tmp_path):
     """A small sphere moving straight through the needle's midpoint must be UNSAFE (it was SAFE)."""
-    pytest.importorskip("trimesh")
+    from conftest import need
+    need("trimesh")
     v = _sliver_obj(tmp_path / "sliver.obj")
     mid = (v[0] + v[1]) / 2
     across = np.cross(v[1] - v[0], [1.0, 0.0, 0.0])
