@@ -29,7 +29,7 @@ from .scenario import Scenario
 
 
 #: motion refinement stops when a pose's inflation is below this (metres): the hit is then UNKNOWN
-MOTION_TOLERANCE = 1e-4
+MOTION_TOLERANCE = 1e-5
 
 
 class PrepareTimeout(Exception):
@@ -321,7 +321,8 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
         # with a contact step keeps that step's inflation: its hits are real contacts of some run)
         if gap > 0:
             m = min(v for v in (pose_margin[a], pose_margin[b], gap) if v > 0)
-            if 0.5 * length >= 0.95 * m and m >= tolerance:
+            m = max(m, tolerance)  # no finer than the tolerance: what is still hit then is UNKNOWN
+            if 0.5 * length >= 0.95 * m:
                 parts[(a, b)] = int(np.floor(length / (1.9 * m))) + 1
         elif p in (a, b):
             parts[(a, b)] = 2

@@ -160,10 +160,11 @@ BLOCK = """
     [environment]
     boxes = [{min = [0.5, 0.503, 0.5], max = [0.6, 0.6, 0.6]}]
     bounds = {min = [0, 0, 0], size = 1.0}
-    resolution = 128
+    resolution = 64
 """
 
 
+@pytest.mark.slow  # about 15 s per backend
 @pytest.mark.parametrize("backend", ["explicit", "bmc", "nusmv"])
 def test_review_cases(tmp_path, backend):
     """The review's near misses are SAFE, the tangent is UNSAFE, on every backend."""
@@ -179,7 +180,7 @@ def test_review_cases(tmp_path, backend):
         waypoints = [[0.39, 0.55, 0.55], [0.39, 0.55, 0.55]]   # 1 cm from the x face
     """)
     assert cli("verify", static, "--backend", backend, "--base", 2, "--quiet").returncode == 0
-    for gap in (0.003, 0.005):   # beside the face y = 0.5 (Max-128 voxels start there)
+    for gap in (0.003, 0.005):   # beside the face y = 0.5 (Max-64 voxels start there)
         y = 0.5 - 0.05 - gap
         f = _scene(tmp_path, BLOCK + f"""
             [robot]

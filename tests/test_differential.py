@@ -145,7 +145,8 @@ def test_paper_example_contact_is_real(max_res):
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory):
-    pytest.importorskip("trimesh", reason="mesh scenes need trimesh (pip install 'voxcegar[mesh]')")
+    from conftest import need
+    need("trimesh")
     folder = tmp_path_factory.mktemp("differential")
     rows, scenes = O.campaign(N_SCENES, SEED, folder, subset_every=SUBSET_EVERY, max_res=(4, 8, 16),
                               timeout=TIMEOUT)
