@@ -153,7 +153,7 @@ def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
     """
     total = sum(count_poses(w, step) for _, w in segments)
     if total > MAX_POSES:
-        raise MotionError(f"motion.step = {step!r}: gives {total} poses, over the limit of {MAX_POSES}; "
+        raise MotionError(f"motion.step = {step!r}: gives {total:.3g} poses, over the limit of {MAX_POSES}; "
                           f"increase the step")
     names = [n for n, _ in segments]
     order = [start] + [n for n in names if n != start]  # the start segment's first pose is pose 0

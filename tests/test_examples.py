@@ -94,6 +94,6 @@ def test_the_cell_as_a_mesh_gives_the_same_answers(direct_collision, max_res):
     d = direct_collision[max_res]
     assert o.verdict is Verdict.UNSAFE
     assert (o.counterexample.length, o.counterexample.pose) == (d.counterexample.length, d.counterexample.pose)
-    w = verify(PP / "collision_mesh.toml", base=4, max_res=128)
-    assert (w.counterexample.length, w.counterexample.pose) == (d.counterexample.length, d.counterexample.pose) \
-        if max_res == 128 else True
+    w = verify(PP / "collision_mesh.toml", base=4, max_res=max_res)  # the workflow on the mesh, same Max
+    assert (w.counterexample.length, w.counterexample.pose) == (d.counterexample.length, d.counterexample.pose)
+    assert w.contact is not None and w.contact.voxel == d.contact.voxel

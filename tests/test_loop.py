@@ -192,5 +192,37 @@ def test_motion_refinement_is_recorded_and_the_problem_is_not_changed(beside):
 
 
 def test_motion_refinement_stops_unknown_below_the_tolerance(beside):
-    o = run(beside, explicit(), plugins.get_refiner("single")(), BoxesEncoding(), 16, motion_tolerance=0.0051)
+    o = run(beside, explicit(), plugins.get_refiner("single")(), BoxesEncoding(), 16, motion_tolerance=0.011)
     assert o.verdict is Verdict.UNKNOWN and "mm of contact" in o.reason
+
+
+def _real_trace(problem):
+    """A genuine counterexample of the model (from explicit), and the model."""
+    from voxcegar.core.abstraction import Abstraction
+    from voxcegar.core.encode import EnvView, build_model
+    model = build_model(problem.graph, problem.stencil, EnvView(Abstraction(problem.grid, 16), problem.envelope),
+                        BoxesEncoding())
+    res = explicit().check(model)
+    assert res.verdict is Verdict.UNSAFE
+    return model, res.trace
+
+
+def _forged(trace, t, **values):
+    from voxcegar.core.result import Trace
+    steps = [dict(s) for s in trace.steps]
+    steps[t].update(values)
+    return Trace(steps, trace.invariant)
+
+
+def test_replay_accepts_the_real_trace_and_rejects_forgeries(wall):
+    from voxcegar.core.result import TraceError, replay
+    model, trace = _real_trace(wall)
+    assert replay(model, trace).length == trace.length
+    with pytest.raises(TraceError, match="not an initial value"):
+        replay(model, _forged(trace, 0, pose=1))                           # a wrong init
+    with pytest.raises(TraceError, match="does not follow"):
+        replay(model, _forged(trace, 2, pose=trace.steps[2]["pose"] + 5))  # a wrong transition
+    with pytest.raises(TraceError, match="outside its domain"):
+        replay(model, _forged(trace, 1, ox=model.inputs["ox"].hi + 1))     # an out-of-range input
+    with pytest.raises(TraceError, match="holds at every step"):
+        replay(model, _forged(trace, trace.length - 1, ox=model.inputs["ox"].lo))  # no violation at the end
