@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from voxcegar.core.backend import ModelNotSupported
-from voxcegar.core.model import (ARITH_OPS, And, Binary, BoolType, Bounds, Case, Const, Expr,
+from voxcegar.core.model import (kind_of, And, Binary, BoolType, Bounds, Case, Const, Expr,
                                  IntType, Ite, Lookup, Model, Neg, Not, Or, Var, children, evaluate,
                                  format_expr)
 
@@ -120,26 +120,7 @@ class _Fitter:
         return out
 
     def kind(self, e: Expr) -> str:
-        if isinstance(e, Const):
-            return BOOL if isinstance(e.value, bool) else INT
-        if isinstance(e, Var):
-            if e.name in self.m.defines:
-                if e.name not in self.kinds:
-                    self.kinds[e.name] = self.kind(self.m.defines[e.name])
-                return self.kinds[e.name]
-            return BOOL if isinstance(self.m.type_of(e.name), BoolType) else INT
-        if isinstance(e, (Not, And, Or)):
-            return BOOL
-        if isinstance(e, (Neg, Lookup)):
-            return INT
-        if isinstance(e, Binary):
-            return INT if e.op in ARITH_OPS else BOOL
-        if isinstance(e, Ite):
-            return BOOL if self.kind(e.then) == BOOL and self.kind(e.other) == BOOL else INT
-        if isinstance(e, Case):
-            vals = [v for _, v in e.branches] + [e.default]
-            return BOOL if all(self.kind(v) == BOOL for v in vals) else INT
-        raise TypeError(f"not an expression: {e!r}")
+        return kind_of(e, self.m, self.kinds)
 
     def deep_fit(self, e: Expr) -> bool:
         """Every node of ``e``, through defines, has an interval that fits."""

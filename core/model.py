@@ -616,3 +616,27 @@ def size_of(model: Model) -> int:
         count += 1 + (len(x.table) if isinstance(x, Lookup) else 0)
         stack.extend(children(x))
     return count
+
+
+def kind_of(e: Expr, model: "Model", cache: dict[str, str]) -> str:
+    """"bool" or "int": what ``e`` evaluates to, through the model's defines (memoised in ``cache``)."""
+    if isinstance(e, Const):
+        return "bool" if isinstance(e.value, bool) else "int"
+    if isinstance(e, Var):
+        if e.name in model.defines:
+            if e.name not in cache:
+                cache[e.name] = kind_of(model.defines[e.name], model, cache)  # acyclic: validated
+            return cache[e.name]
+        return "bool" if isinstance(model.type_of(e.name), BoolType) else "int"
+    if isinstance(e, (Not, And, Or)):
+        return "bool"
+    if isinstance(e, (Neg, Lookup)):
+        return "int"
+    if isinstance(e, Binary):
+        return "int" if e.op in ARITH_OPS else "bool"
+    if isinstance(e, Ite):
+        return "bool" if kind_of(e.then, model, cache) == "bool" and kind_of(e.other, model, cache) == "bool" else "int"
+    if isinstance(e, Case):
+        vals = [v for _, v in e.branches] + [e.default]
+        return "bool" if all(kind_of(v, model, cache) == "bool" for v in vals) else "int"
+    raise TypeError(f"not an expression: {e!r}")

@@ -56,7 +56,6 @@ from collections import deque
 from dataclasses import dataclass, field
 from fractions import Fraction as Q
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -922,7 +921,6 @@ def _motion(rng, sc: Scene, truth: Truth, bmin, size):
 
     nseg = int(rng.integers(1, 5))
     segs: dict = {}
-    ends: list = []
     parent: dict = {}
     for k in range(nseg):
         name = f"s{k}"
