@@ -188,7 +188,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         return timeout is not None and time.perf_counter() - start >= timeout
 
     def timeout_reason(extra: str = "") -> str:
-        return (f"timeout after {timeout:g} s (the limit given; {len(out.iterations)} checks, "
+        return (f"timeout after {timeout:g} s (the limit you gave; {len(out.iterations)} checks, "
                 f"{a.refinements} voxel and {out.motion_refinements} motion refinements{extra})")
 
     def snap() -> None:

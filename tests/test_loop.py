@@ -149,7 +149,7 @@ def test_the_timeout_counts_from_the_given_start_and_quotes_the_limit(wall):
     o = run(wall, explicit(), plugins.get_refiner("single")(), BoxesEncoding(), 2, timeout=5.0,
             started=time.perf_counter() - 10.0)
     assert o.verdict is Verdict.UNKNOWN
-    assert o.reason.startswith("timeout after 5 s (the limit given") and not o.iterations
+    assert o.reason.startswith("timeout after 5 s (the limit you gave") and not o.iterations
 
 
 class SafeLiar:
