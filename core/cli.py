@@ -52,6 +52,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--engine", help="nuxmv backend: bdd, ic3 or bmc")
     v.add_argument("--keep-files", action="store_true", help="SMV backends: keep the model and trace files")
     v.add_argument("--figure", metavar="PATH.png", help="draw the evolution of the abstract grid")
+    v.add_argument("--report", metavar="PATH.html",
+                   help="write a self-contained interactive 3D HTML report (the report extra: plotly)")
     v.add_argument("--quiet", "-q", action="store_true", help="no progress and no table, only the verdict line")
     v.add_argument("--strict", action="store_true",
                    help="treat warnings (motion outside the grid, unfilled mesh, unreachable segment) as errors")
@@ -129,7 +131,7 @@ class _InputError(ValueError):
 def _console(quiet: bool) -> Any:
     from rich.console import Console
     # a pipe or a file gets a table wide enough not to wrap; a terminal keeps its own width
-    return Console(stderr=False, quiet=quiet, highlight=False, width=None if sys.stdout.isatty() else 120)
+    return Console(stderr=False, quiet=quiet, highlight=False, emoji=False, width=None if sys.stdout.isatty() else 120)
 
 
 def _verify(args: argparse.Namespace) -> int:
@@ -155,10 +157,12 @@ def _verify(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise plugins.PluginError(str(exc)) from None
     _, backend_detail = backend_cls.availability()
-    for flag, path in (("--json", args.json), ("--figure", args.figure)):
+    for flag, path in (("--json", args.json), ("--figure", args.figure), ("--report", args.report)):
         _check_writable(flag, path)
     if args.figure:
         _need("matplotlib", "--figure", "figures")
+    if args.report:
+        _need("plotly", "--report", "report")
 
     grid, notes = load_grid(scenario.environment, source=str(args.scenario))
     src = "command line" if args.max is not None else args.scenario
@@ -181,7 +185,7 @@ def _verify(args: argparse.Namespace) -> int:
         # no verdict without a check: UNKNOWN, with the limit the user gave
         from .report import unknown_report
         report = unknown_report(name=scenario.name, scenario=str(args.scenario),
-                                reason=f"timeout after {cfg['timeout']:g} s (the limit given), while {exc}",
+                                reason=f"timeout after {cfg['timeout']:g} s (the limit you gave), while {exc}",
                                 backend=backend.name, backend_detail=backend_detail, base=base,
                                 max_res=grid.resolution, refine=refiner.name, encoding=encoding.name,
                                 paper_mode=args.paper_mode, clearance=scenario.clearance,
@@ -206,13 +210,15 @@ def _verify(args: argparse.Namespace) -> int:
     try:
         # the time limit counts from the start of the command, loading and preparation included
         outcome = run(problem, backend, refiner, encoding, base, paper_mode=args.paper_mode,
-                      timeout=cfg["timeout"], started=t0, progress=progress, snapshots=bool(args.figure))
+                      timeout=cfg["timeout"], started=t0, progress=progress,
+                      snapshots=bool(args.figure or args.report))
     finally:
         stop()
     report = build_report(problem, outcome, scenario=str(args.scenario), backend=backend.name,
                           backend_detail=backend_detail, base=base, max_res=grid.resolution,
                           refine=refiner.name, encoding=encoding.name, paper_mode=args.paper_mode)
     report["seconds_total"] = round(time.perf_counter() - t0, 4)
+    _name_contact(report, problem, outcome, scenario)
     code = {"safe": EXIT_SAFE, "unsafe": EXIT_UNSAFE}.get(report["verdict"], EXIT_UNKNOWN)
     # the verdict first: an output step that fails afterwards must not hide it
     if args.quiet:
@@ -221,7 +227,9 @@ def _verify(args: argparse.Namespace) -> int:
         render(report, console)
     failed = []
     for what, write in (("--json", lambda: write_json(report, args.json) if args.json else None),
-                        ("--figure", lambda: _figure(problem, outcome, args.figure) if args.figure else None)):
+                        ("--figure", lambda: _figure(problem, outcome, args.figure) if args.figure else None),
+                        ("--report", lambda: _html(report, problem, outcome, scenario, args.report)
+                         if args.report else None)):
         try:
             write()
         except Exception as exc:  # report it, keep the verdict's exit code
@@ -229,7 +237,7 @@ def _verify(args: argparse.Namespace) -> int:
                 raise
             failed.append(f"{what}: {type(exc).__name__}: {exc}")
             continue
-        path = args.json if what == "--json" else args.figure
+        path = {"--json": args.json, "--figure": args.figure, "--report": args.report}[what]
         if path and not args.quiet:
             print(f"wrote {path}", file=sys.stderr)
     kept = [it.stats["files"] for it in outcome.iterations if "files" in it.stats]
@@ -239,6 +247,33 @@ def _verify(args: argparse.Namespace) -> int:
     for f in failed:
         print(f"voxcegar: error: could not write {f}", file=sys.stderr)
     return code  # the verdict's code even when an output failed (said on stderr above)
+
+
+def _name_contact(report: dict[str, Any], problem: Any, outcome: Any, scenario: Any) -> None:
+    """Add to the contact where it is along its segment (metres, the segment's own pose numbers) and, for a
+    boxes environment, the name of the box the contacted voxel meets."""
+    from .report import locate_on_segment
+    c = report.get("counterexample")
+    k = c and c.get("contact")
+    if not k:
+        return
+    k.update(locate_on_segment(problem.graph, outcome.graph, k))
+    env = scenario.environment
+    box = c["voxel"]["box"]
+    if env.kind == "boxes" and box is not None:
+        names = [n for (lo, hi), n in zip(env.boxes, env.box_names or [None] * len(env.boxes))
+                 if n and all(lo[i] <= box[1][i] and box[0][i] <= hi[i] for i in range(3))]
+        if names:
+            k["obstacle"] = names[0]
+
+
+def _html(report: dict[str, Any], problem: Any, outcome: Any, scenario: Any, path: str) -> None:
+    from .html import write_html
+    try:
+        text = Path(scenario.path).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        text = None
+    write_html(report, problem, outcome, path, scenario_text=text)
 
 
 def _figure(problem: Any, outcome: Any, path: str) -> None:
@@ -277,13 +312,8 @@ def _need(module: str, feature: str, extra: str) -> None:
 
 
 def _verdict_line(report: dict[str, Any]) -> str:
-    v = report["verdict"].upper()
-    if v == "SAFE":
-        return f"SAFE (proof: {report['proof']})"
-    if v == "UNSAFE":
-        c = report["counterexample"]
-        return f"UNSAFE: length {c['length']}, pose {c['pose']}, voxel {c['voxel']['index']}"
-    return f"UNKNOWN: {report['reason']}"
+    from .report import verdict_text
+    return verdict_text(report)
 
 
 def _backend_options(args: argparse.Namespace) -> dict[str, Any]:

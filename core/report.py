@@ -121,30 +121,138 @@ def render(report: dict[str, Any], console: Any) -> None:
                   f"{hit['resolution']}:{','.join(map(str, hit['index']))}" if hit else "",
                   str(len(it["refined"]) or ""), str(len(it.get("motion", [])) or ""))
     console.print(t)
+    for n in meaning_notes(report):  # once, before the verdict: they change what it means
+        console.print(f"note: {escape(n)}")
     v = report["verdict"]
+    colour = {"safe": "green", "unsafe": "red"}.get(v, "yellow")
+    head, _, rest = verdict_text(report).partition(":")
+    console.print(f"[bold {colour}]{escape(head)}[/]:{escape(rest)}")
     if v == "safe":
-        console.print(f"[bold green]SAFE[/] (proof: {report['proof']}) after {len(report['iterations'])} checks, "
-                      f"{report['refinements']} voxel and {report.get('motion_refinements', 0)} motion refinements, "
-                      f"{report['seconds']:.2f} s")
+        console.print(f"  after {len(report['iterations'])} checks, {report['refinements']} voxel and "
+                      f"{report.get('motion_refinements', 0)} motion refinements, {report['seconds']:.2f} s")
     elif v == "unsafe":
         c = report["counterexample"]
         vox = c["voxel"]
         k = c.get("contact")
-        what = "closer than the clearance" if report.get("clearance") else "first contact"
         if k is not None:
             where = (f"{k['fraction'] * 100:.0f} % of the way from pose {k['from_pose']} to {k['to_pose']}"
                      if k["from_pose"] != k["to_pose"] else f"at pose {k['to_pose']}")
-            depth = (f"{-k['distance'] * 1000:.3g} mm deep" if k["distance"] < 0 else
-                     f"{k['distance'] * 1000:.3g} mm from the voxel" if k["distance"] > 0 else "touching")
-            console.print(f"[bold red]UNSAFE[/]: {what} on segment {escape(repr(k['segment']))}, {where}, "
-                          f"at {[round(v, 4) for v in k['position']]} m, {depth}"
-                          + (f" (sphere {k['sphere']})" if report.get("spheres", 1) != 1 else ""))
-        console.print(f"  run of length {c['length']} (violating step {c['violating_step']}), ends at pose "
-                      f"{c['pose']} of segment {escape(repr(c['segment']))} at {c['position']} m")
+            console.print(f"  global pose ids (as in --json): {where}; run of length {c['length']} (violating step "
+                          f"{c['violating_step']}) ends at pose {c['pose']} at {c['position']} m")
+        else:
+            console.print(f"  run of length {c['length']} (violating step {c['violating_step']}), ends at pose "
+                          f"{c['pose']} of segment {escape(repr(c['segment']))} at {c['position']} m")
         if vox["index"] is not None:
             console.print(f"  voxel {tuple(vox['index'])} at Max-resolution {vox['resolution']}, "
                           f"box {vox['box'][0]} .. {vox['box'][1]} m")
         console.print(f"  found after {len(report['iterations'])} checks, {report['refinements']} voxel and "
                       f"{report.get('motion_refinements', 0)} motion refinements, {report['seconds']:.2f} s")
+    tip = what_next(report)
+    if tip:
+        console.print(escape(tip))
+
+
+def locate_on_segment(graph: Any, refined: Any, contact: dict[str, Any]) -> dict[str, Any]:
+    """Where a contact is along its segment, in the words of the scenario: metres from the segment's start and
+    the segment's own pose numbers (1-based, as sampled from the file; motion refinement's new poses lie between).
+
+    graph : the problem's pose graph (poses as sampled); refined : the loop's graph (``outcome.graph``), which
+    knows the ids ``contact`` names. Returns ``{segment_distance, segment_pose: [i, j], segment_poses}``: the
+    contact lies on the sampled step from the segment's pose i to pose j (i == j: at that pose).
+    """
+    import numpy as np
+    refined = refined if refined is not None else graph
+    n0 = graph.n_poses
+    s = graph.segment_names.index(contact["segment"])
+    ids = np.flatnonzero(graph.segment_of == s)  # the segment's sampled poses, in order along it
+    pts = graph.positions[ids]
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    where = {int(p): i for i, p in enumerate(ids)}
+    to = int(contact["to_pose"])
+    seen = set()
+    while to >= n0 and to not in seen:  # a pose motion refinement added: its chain ends at a sampled pose
+        seen.add(to)
+        to = int(refined.successors[to][0])
+    pos = np.asarray(contact["position"], dtype=float)
+    j = where.get(to)
+    if j is None:  # cannot happen for a contact the loop reports; say only what is certain
+        return {"segment_distance": None, "segment_pose": None, "segment_poses": len(ids)}
+    if contact["from_pose"] == contact["to_pose"] or j == 0:
+        i = j
     else:
-        console.print(f"[bold yellow]UNKNOWN[/]: {escape(str(report['reason']))}")
+        i = j - 1
+    along = float(cum[i] + np.linalg.norm(pos - pts[i])) if i != j else float(cum[j])
+    if i != j and np.linalg.norm(pos - pts[j]) <= 1e-9:
+        i = j
+    return {"segment_distance": round(along, 6), "segment_pose": [i + 1, j + 1], "segment_poses": len(ids)}
+
+
+def _m(v: float) -> str:
+    return f"{v:.3g} m" if abs(v) >= 0.1 else f"{v * 1000:.3g} mm"
+
+
+def verdict_text(report: dict[str, Any]) -> str:
+    """The verdict in one line, first, in the words of the cell: what touches what, where along which segment."""
+    v = report["verdict"]
+    if v == "safe":
+        what = (f"no sphere comes within the clearance of {_m(report['clearance'])} of the cell"
+                if report.get("clearance") else "the gripper touches nothing along every branch of the motion")
+        return f"SAFE (proof: {report['proof']}): {what}"
+    if v == "unknown":
+        return f"UNKNOWN: {report['reason']}"
+    c = report["counterexample"]
+    k = c.get("contact")
+    if k is None:  # paper mode at Max: the hit voxel without an exact contact point
+        return (f"UNSAFE: the gripper hits the SOLID voxel {tuple(c['voxel']['index'])} at pose {c['pose']} of "
+                f"segment {c['segment']!r}, at {c['position']} m")
+    who = "the gripper" if report.get("spheres", 1) in (1, None) else f"the gripper's sphere {k['sphere']}"
+    obstacle = repr(k["obstacle"]) if k.get("obstacle") else "the cell"
+    verb = (f"comes within the clearance of {_m(report['clearance'])} of {obstacle}" if report.get("clearance")
+            else f"touches {obstacle}")
+    where = f"segment {k['segment']!r}"
+    if k.get("segment_distance") is not None:
+        i, j = k["segment_pose"]
+        at = f"pose {i} of {k['segment_poses']}" if i == j else f"between poses {i} and {j} of {k['segment_poses']}"
+        where += f", {k['segment_distance']:.3g} m along it ({at})"
+    depth = (f"{_m(-k['distance'])} deep" if k["distance"] < 0 else
+             f"{_m(k['distance'])} from it" if k["distance"] > 0 else "touching")
+    return (f"UNSAFE: {who} {verb}: first contact on {where}, at "
+            f"[{', '.join(f'{x:.3f}' for x in k['position'])}] m, {depth}")
+
+
+def what_next(report: dict[str, Any]) -> Optional[str]:
+    """One line of advice on UNSAFE and UNKNOWN (None on SAFE)."""
+    v = report["verdict"]
+    if v == "unsafe":
+        k = (report["counterexample"] or {}).get("contact") or {}
+        seg = k.get("segment") or report["counterexample"]["segment"]
+        tip = (f"what next: look at the contact in 3D (--report report.html), then move segment {seg!r} away from "
+               f"the obstacle (a waypoint around or above it)"
+               + (" or lower the clearance" if report.get("clearance") else "") + ", and verify again")
+        if report.get("backend") == "nuxmv":
+            tip += "; use --backend explicit for a shortest trace"
+        return tip
+    if v != "unknown":
+        return None
+    why = str(report.get("reason") or "")
+    if why.startswith("timeout"):
+        return ("what next: give it more time (--timeout), start finer (--base) or check a coarser grid first "
+                "(--max); --backend explicit is the fastest on small motions")
+    if "state limit" in why or "depth" in why:
+        return "what next: raise the limit (-o state_limit=N, see `voxcegar plugins`) or reduce the motion (motion.step)"
+    if "within" in why and "contact" in why:
+        return ("what next: the motion passes closer than the motion tolerance: declare a clearance "
+                "([robot] clearance) to decide it, or move the path away")
+    if "motion refinement would need" in why:
+        return "what next: increase motion.step or declare a clearance ([robot] clearance)"
+    return "what next: rerun with --backend explicit, or --debug to see more"
+
+
+def meaning_notes(report: dict[str, Any]) -> list[str]:
+    """The notes that change what the verdict means (pooling, padding, inflation, exact rows, motion refinement)."""
+    out = list(report.get("notes") or [])
+    if report.get("motion_refinements"):
+        out.append(f"the motion was resampled {report['motion_refinements']} time(s) to settle near misses: "
+                   f"{report['poses']} poses sampled, {report['poses_refined']} after refinement (new poses "
+                   f"have new ids)")
+    return out
