@@ -255,16 +255,20 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
         for i in g:
             vis[i] = True
         steps.append({"method": "restyle", "label": lab, "args": [{"visible": vis}]})
-    active = len(steps) - 1
-    for i in (groups[-1] if groups else []):
-        fig.data[i].visible = True
-    lo, hi = t, t + grid.scale
+    active = 0  # the cell, the motion and the contact first; the slider shows the abstraction of each check
+    # the view is the region around the motion (the grid's cube clipped to it): coarse leaves reach far beyond
+    lo = np.maximum(centres.min(axis=0) - reach, t)
+    hi = np.minimum(centres.max(axis=0) + reach, t + grid.scale)
+    axis = {ax: {"title": {"text": f"{ax} (m)"}, "range": [float(lo[n]), float(hi[n])]}
+            for n, ax in enumerate("xyz")}
     fig.update_layout(
-        scene={"aspectmode": "data", "xaxis": {"title": {"text": "x (m)"}}, "yaxis": {"title": {"text": "y (m)"}},
-               "zaxis": {"title": {"text": "z (m)"}}, "camera": {"eye": {"x": 1.5, "y": -1.6, "z": 0.9}}},
+        scene={"aspectmode": "manual", "aspectratio": {ax: float((hi[n] - lo[n]) / (hi - lo).max())
+                                                       for n, ax in enumerate("xyz")},
+               "xaxis": axis["x"], "yaxis": axis["y"], "zaxis": axis["z"],
+               "camera": {"eye": {"x": 1.05, "y": -1.2, "z": 0.75}}},
         margin={"l": 0, "r": 0, "t": 10, "b": 0}, height=640, paper_bgcolor="#ffffff",
         legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
-        sliders=[{"active": active, "currentvalue": {"prefix": "abstraction of check "}, "pad": {"t": 0, "b": 10},
+        sliders=[{"active": active, "currentvalue": {"prefix": "abstraction of check: "}, "pad": {"t": 0, "b": 10},
                   "steps": steps}] if groups else [],
     )
     facts["range"] = [lo.tolist(), hi.tolist()]
@@ -328,7 +332,7 @@ window.addEventListener('error',function(x){e.push(String(x.message));b.dataset.
 _DRAW = """
 (function(){var b=document.body,t0=performance.now();
 try{var fig=FIGURE;
- Plotly.newPlot('plot',fig.data,fig.layout,{displaylogo:false,responsive:true}).then(function(gd){
+ Plotly.newPlot('plot',fig.data,fig.layout,{displaylogo:false,responsive:true,plotGlPixelRatio:Math.max(1,window.devicePixelRatio||1)}).then(function(gd){
   requestAnimationFrame(function(){requestAnimationFrame(function(){
    var c=gd.querySelector('canvas');var gl=c&&(c.getContext('webgl')||c.getContext('experimental-webgl'));
    b.dataset.canvas=c?(c.width+'x'+c.height):'none';b.dataset.webgl=gl?'yes':'no';
