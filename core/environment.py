@@ -6,40 +6,50 @@ refused with a GridError over the budget ``grid_memory_limit()`` ($VOXCEGAR_GRID
 
 from __future__ import annotations
 
-from .binvox import read_binvox
-from .grid import GridError, VoxelGrid, grid_memory_limit, is_pow2, load_npy, rasterize_boxes, reduce_to
+from .grid import GridError, VoxelGrid, grid_memory_limit, is_pow2, reduce_to
 from .scenario import Environment
 
 __all__ = ["grid_memory_limit", "load_grid", "split_warnings", "max_grid"]
 
 
 def load_grid(env: Environment, source: str | None = None) -> tuple[VoxelGrid, list[str]]:
-    """The grid as given (binvox, npy, rasterised boxes or a voxelised mesh) and notes on what was done to it.
+    """The grid as given (its source's own loader: binvox, npy, boxes, mesh, point cloud, OctoMap, a plugin's)
+    or the parts composed into one grid, and notes on what was done to it.
 
-    source : the scenario file, for messages about keys of the scenario itself (boxes).
+    source : the scenario file, for messages about keys of the scenario itself.
     """
-    notes: list[str] = []
-    limit = grid_memory_limit()
+    if env.kind == "composed":
+        from .sources.compose import compose
+        bounds = None if env.bounds_min is None else (env.bounds_min, env.bounds_size)
+        return compose(env.parts, bounds, env.resolution, source or "scenario")
+    src = env.source
+    if src is None:  # an Environment built by hand (older callers): the source from its kind and fields
+        src = _legacy_source(env)
+    try:
+        return src.load(source)
+    except GridError:
+        raise
+    except Exception as exc:  # an exception inside a plugin's loader names the plugin
+        from . import plugins
+        if plugins.is_builtin(src):
+            raise
+        raise plugins.failure(src, "load", exc) from exc
+
+
+def _legacy_source(env: Environment):
+    from .sources.boxes import BoxesSource
+    from .sources.grids import BinvoxSource, NpySource
+    from .sources.meshes import MeshSource
     if env.kind == "binvox":
-        grid, note = read_binvox(env.path, memory_limit=limit)
-    elif env.kind == "npy":
-        grid, note = load_npy(str(env.path), env.translate, env.voxel_size, memory_limit=limit)
-    elif env.kind == "boxes":
-        what = f"{source}: environment" if source else "environment"
-        grid = rasterize_boxes(env.boxes, env.bounds_min, env.bounds_size, env.resolution, what=what,
-                               memory_limit=limit)
-        note = ""
-    elif env.kind == "mesh":
-        from .mesh import voxelize_mesh  # trimesh is imported only for mesh environments
-        grid, mesh_notes = voxelize_mesh(env.path, env.units or "m", env.resolution, env.bounds_min,
-                                         env.bounds_size, True if env.fill is None else env.fill)
-        notes.extend(f"{env.path}: {n}" for n in mesh_notes)
-        note = ""
-    else:  # the scenario parser admits no other kind
-        raise GridError(f"unknown environment kind {env.kind!r}")
-    if note:
-        notes.append(f"{env.path}: {note}" if env.path else note)
-    return grid, notes
+        return BinvoxSource(env.path)
+    if env.kind == "npy":
+        return NpySource(env.path, env.translate, env.voxel_size)
+    if env.kind == "boxes":
+        return BoxesSource(env.boxes, env.box_names, env.bounds_min, env.bounds_size, env.resolution)
+    if env.kind == "mesh":
+        return MeshSource(env.path, env.units or "m", env.resolution, env.bounds_min, env.bounds_size,
+                          True if env.fill is None else env.fill)
+    raise GridError(f"unknown environment kind {env.kind!r}")
 
 
 def split_warnings(notes: list[str]) -> tuple[list[str], list[str]]:

@@ -18,4 +18,9 @@ def register_refiners(register):
 
 @hookspec
 def register_encodings(register):
-    """Offer environment encodings: call ``register(EncodingClass)`` for each."""
+    """Offer encodings of the model's ``solid`` predicate: call ``register(EncodingClass)`` for each."""
+
+
+@hookspec
+def register_sources(register):
+    """Offer environment sources (TOML keys, validation, loader, info): call ``register(SourceClass)`` for each."""

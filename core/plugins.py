@@ -31,9 +31,11 @@ DEFAULT_PLUGINS = (
     "voxcegar.backends.bmc",
     "voxcegar.plugins.refiners",
     "voxcegar.core.encode",
+    "voxcegar.core.sources.builtin",
 )
 GROUP = "voxcegar"
-KINDS = {"register_backends": "backend", "register_refiners": "strategy", "register_encodings": "encoding"}
+KINDS = {"register_backends": "backend", "register_refiners": "strategy", "register_encodings": "encoding",
+         "register_sources": "source"}
 
 pm = pluggy.PluginManager("voxcegar")
 pm.add_hookspecs(hookspecs)
@@ -245,6 +247,11 @@ def encodings() -> dict[str, Any]:
     return _collect("register_encodings")
 
 
+def sources() -> dict[str, Any]:
+    """name -> environment Source class (core/sources), built-in and from plugins."""
+    return _collect("register_sources")
+
+
 def _pick(kind: str, table: dict[str, Any], name: str) -> Any:
     if name not in table:
         known = ", ".join(sorted(table)) or "none"
@@ -270,3 +277,7 @@ def get_refiner(name: str) -> Any:
 
 def get_encoding(name: str) -> Any:
     return _pick("encoding", encodings(), name)
+
+
+def get_source(name: str) -> Any:
+    return _pick("environment source", sources(), name)

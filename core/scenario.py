@@ -91,9 +91,10 @@ class Segment:
 
 @dataclass
 class Environment:
-    """Where the obstacles come from; exactly one kind, the other fields None/empty."""
+    """Where the obstacles come from: one source (``kind`` its name, ``source`` its parsed object, and the
+    built-ins' fields below kept filled for older callers) or several placed parts (``kind = "composed"``)."""
 
-    kind: str  # "binvox" | "npy" | "boxes" | "mesh"
+    kind: str  # a source's name ("binvox", "npy", "boxes", "mesh", "pointcloud", "octomap", ...) or "composed"
     path: Path | None = None  # absolute, existing file (binvox, npy, mesh)
     translate: tuple | None = None  # npy: (3,) metres, minimum corner
     voxel_size: float | None = None  # npy: metres per voxel edge
@@ -104,6 +105,11 @@ class Environment:
     box_names: list[str | None] = field(default_factory=list)  # boxes: parallel to `boxes`
     units: str | None = None  # mesh: the mesh file's length unit (m, mm, cm, inch)
     fill: bool | None = None  # mesh: also fill the interior of a watertight mesh
+    #: the parsed source of the single form (a core.sources.Source); None for "composed"
+    source: Any = None
+    #: kind "composed": the [[environment.part]] list (core.sources.compose.Part); bounds_min / bounds_size /
+    #: resolution then hold environment.bounds / resolution (None: the default)
+    parts: list = field(default_factory=list)
 
 
 @dataclass
@@ -299,76 +305,78 @@ def _spheres(c: _Checker, robot: dict) -> list[tuple[tuple[float, float, float],
 
 
 def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -> Environment:
-    env = c.table(value, "environment", _ALL_ENV_KEYS)
-    kinds = [k for k in _ENV_KINDS if k in env]
+    """[environment]: one source (the single form, keys of that source) or ``[[environment.part]]`` tables.
+
+    The sources and their keys come from the ``register_sources`` plugins (core/sources); each source
+    validates its own keys.
+    """
+    from . import plugins
+    from .sources import UNITS, parse_place
+    from .sources.compose import Part
+
+    table = plugins.sources()
+    names = tuple(table)
+    allowed = tuple(dict.fromkeys(_ALL_ENV_KEYS + tuple(k for cls in table.values() for k in (cls.name,) + cls.keys)
+                                  + ("part",)))
+    env = c.table(value, "environment", allowed)
+    kinds = [k for k in names if k in env]
+    if "part" in env:
+        for k, v in env.items():
+            if k not in ("part", "bounds", "resolution"):
+                raise c.fail(f"environment.{k}", v, "unknown key beside [[environment.part]]; allowed: "
+                                                    "part, bounds, resolution (the source keys go in a part)")
+        bounds = None
+        if "bounds" in env:
+            b = c.table(env["bounds"], "environment.bounds", ("min", "size"))
+            bounds = (c.coordinate(c.required(b, "environment.bounds", "min"), "environment.bounds.min"),
+                      c.length(c.required(b, "environment.bounds", "size"), "environment.bounds.size"))
+        resolution = c.pow2(env["resolution"], "environment.resolution") if "resolution" in env else None
+        items = c.list_(env["part"], "environment.part")
+        if not items:
+            raise c.fail("environment.part", items, "needs at least one part")
+        parts = []
+        for i, item in enumerate(items):
+            key = f"environment.part[{i}]"
+            if not isinstance(item, dict):
+                raise c.fail(key, item, f"must be a table, got {type(item).__name__}")
+            found = [k for k in names if k in item]
+            if len(found) != 1:
+                raise c.fail(key, item, f"set exactly one source ({', '.join(names)}); got "
+                                        f"{' and '.join(found) if found else 'none'}")
+            cls = table[found[0]]
+            own = (cls.name,) + (cls.keys if cls.part_keys is None else cls.part_keys) + ("units", "place")
+            for k, v in item.items():
+                if k not in own:
+                    raise c.fail(_join(key, k), v, f"unknown key for a {cls.name} part; allowed: {', '.join(own)}")
+            units = c.string(item.get("units", "m"), f"{key}.units")
+            if units not in UNITS:
+                raise c.fail(f"{key}.units", units, f"unknown unit; allowed: {', '.join(UNITS)}")
+            place = parse_place(c, item["place"], f"{key}.place") if "place" in item else parse_place(c, {}, key)
+            parts.append(Part(cls.parse(c, item, key, base_dir, True), UNITS[units], place, key))
+        return Environment(kind="composed", parts=parts, bounds_min=bounds[0] if bounds else None,
+                           bounds_size=bounds[1] if bounds else None, resolution=resolution)
     if not kinds:
-        raise c.fail("environment", env, f"no environment given; set exactly one of {', '.join(_ENV_KINDS)}")
+        raise c.fail("environment", env, f"no environment given; set exactly one of {', '.join(names)} "
+                                         f"(or [[environment.part]] tables)")
     if len(kinds) > 1:
         raise c.fail("environment", {k: env[k] for k in kinds},
                      f"two environments given ({' and '.join(kinds)}); set exactly one")
     kind = kinds[0]
+    cls = table[kind]
+    own = (kind,) + cls.keys
     for k, v in env.items():
-        if k not in _ENV_KEYS[kind]:
-            raise c.fail(f"environment.{k}", v,
-                         f"unknown key for a {kind} environment; allowed: {', '.join(_ENV_KEYS[kind])}")
-
-    if kind in ("binvox", "npy"):
-        path = _env_path(c, env[kind], f"environment.{kind}", base_dir)
-        if kind == "binvox":
-            return Environment(kind=kind, path=path)
-        translate = c.coordinate(c.required(env, "environment", "translate"), "environment.translate")
-        voxel_size = c.length(c.required(env, "environment", "voxel_size"), "environment.voxel_size")
-        return Environment(kind=kind, path=path, translate=translate, voxel_size=voxel_size)
-    if kind == "mesh":
-        return _mesh_environment(c, env, base_dir)
-
-    bounds = c.table(c.required(env, "environment", "bounds"), "environment.bounds", ("min", "size"))
-    bmin = c.coordinate(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
-    bsize = c.length(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
-    resolution = c.pow2(c.required(env, "environment", "resolution"), "environment.resolution")
-    boxes: list[tuple[tuple, tuple]] = []
-    names: list[str | None] = []
-    for i, b in enumerate(c.list_(env["boxes"], "environment.boxes")):
-        key = f"environment.boxes[{i}]"
-        c.table(b, key, ("min", "max", "name"))
-        lo = c.coordinate(c.required(b, key, "min"), f"{key}.min")
-        hi = c.coordinate(c.required(b, key, "max"), f"{key}.max")
-        for axis in range(3):
-            if lo[axis] > hi[axis]:
-                raise c.fail(f"{key}.min", list(lo), f"min > max on axis {'xyz'[axis]} (max is {list(hi)})")
-        names.append(c.string(b["name"], f"{key}.name") if "name" in b else None)
-        boxes.append((lo, hi))
-        bhi = tuple(m + bsize for m in bmin)
-        if any(lo[a] < bmin[a] or hi[a] > bhi[a] for a in range(3)):
-            # An error, not a clip: space outside the grid counts as free, so a declared obstacle
-            # reaching out of the bounds would silently lose the part outside.
-            raise c.fail(f"{key}.max" if any(hi[a] > bhi[a] for a in range(3)) else f"{key}.min",
-                         list(hi) if any(hi[a] > bhi[a] for a in range(3)) else list(lo),
-                         f"the box reaches outside environment.bounds {list(bmin)} .. {list(bhi)}; "
-                         f"enlarge the bounds (space outside the grid counts as free)")
-    return Environment(kind="boxes", boxes=boxes, bounds_min=bmin, bounds_size=bsize,
-                       resolution=resolution, box_names=names)
+        if k not in own:
+            raise c.fail(f"environment.{k}", v, f"unknown key for a {kind} environment; allowed: {', '.join(own)}")
+    src = cls.parse(c, env, "environment", base_dir, False)
+    fields = {k: v for k, v in src.environment_fields().items() if k in Environment.__dataclass_fields__}
+    return Environment(kind=kind, source=src, **fields)
 
 
 def _mesh_environment(c: _Checker, env: dict, base_dir: Path) -> Environment:
-    path = _env_path(c, env["mesh"], "environment.mesh", base_dir)
-    units = c.string(env.get("units", "m"), "environment.units")
-    if units not in _MESH_UNITS:
-        raise c.fail("environment.units", units, f"unknown unit; allowed: {', '.join(_MESH_UNITS)}")
-    resolution = c.pow2(c.required(env, "environment", "resolution"), "environment.resolution")
-    bmin = bsize = None
-    if "bounds" in env:
-        bounds = c.table(env["bounds"], "environment.bounds", ("min", "size"))
-        bmin = c.coordinate(c.required(bounds, "environment.bounds", "min"), "environment.bounds.min")
-        bsize = c.length(c.required(bounds, "environment.bounds", "size"), "environment.bounds.size")
-    elif resolution < 4:
-        raise c.fail("environment.resolution", resolution,
-                     "must be at least 4 without environment.bounds (the default cube is padded by one voxel)")
-    fill = env.get("fill", True)
-    if not isinstance(fill, bool):
-        raise c.fail("environment.fill", fill, f"must be true or false, got {type(fill).__name__}")
-    return Environment(kind="mesh", path=path, units=units, bounds_min=bmin, bounds_size=bsize,
-                       resolution=resolution, fill=fill)
+    """The single-form mesh environment (kept for callers; the mesh source validates its keys)."""
+    from .sources.meshes import MeshSource
+    src = MeshSource.parse(c, env, "environment", base_dir, False)
+    return Environment(kind="mesh", source=src, **src.environment_fields())
 
 
 def _env_path(c: _Checker, value: Any, key: str, base_dir: Path) -> Path:
