@@ -58,8 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--strict", action="store_true",
                    help="treat warnings (motion outside the grid, unfilled mesh, unreachable segment) as errors")
 
-    i = sub.add_parser("info", help="describe a grid file (binvox or npy)")
-    i.add_argument("grid", help="grid file")
+    i = sub.add_parser("info", help="describe an environment file (any source: binvox, npy, mesh, point cloud, OctoMap)")
+    i.add_argument("grid", help="environment file")
     i.add_argument("--json", metavar="PATH", help="write the facts as JSON")
 
     sub.add_parser("plugins", help="list registered backends, strategies and encodings")
@@ -358,30 +358,17 @@ def _progress(tty: bool, console: Any) -> tuple[Any, Any]:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from .binvox import read_binvox
-    from .environment import grid_memory_limit
     from .grid import GridError
+    from .sources import sniff
 
     path = Path(args.grid)
     _check_writable("--json", args.json)
     if not path.is_file():
         raise GridError(f"{path}: no such file")
-    if path.suffix.lower() == ".npy":
-        import numpy as np
-        from .grid import next_pow2, read_npy
-        arr = read_npy(str(path))
-        side = next_pow2(max(arr.shape))
-        facts = {"file": str(path), "format": "npy", "shape": list(arr.shape), "resolution": side,
-                 "solid": int(np.count_nonzero(arr)), "translate": None, "scale": None, "voxel_size": None,
-                 "note": "a .npy file carries no frame: the scenario gives translate and voxel_size"
-                         + ("" if list(arr.shape) == [side] * 3 else f"; padded to {side}^3 when used")}
-    else:
-        grid, note = read_binvox(path, memory_limit=grid_memory_limit())
-        facts = {"file": str(path), "format": "binvox", "resolution": grid.resolution, "solid": grid.solid,
-                 "translate": grid.translate.tolist(), "scale": grid.scale, "voxel_size": grid.voxel_size,
-                 "fill": round(grid.solid / grid.resolution ** 3, 6)}
-        if note:
-            facts["note"] = note
+    cls = sniff(path)
+    if cls is None:
+        raise GridError(f"{path}: no environment source recognises this file (voxcegar plugins lists them)")
+    facts = {"file": str(path), "source": cls.name, **cls.info(path)}
     for k, v in facts.items():
         print(f"{k:12s} {v}")
     if args.json:

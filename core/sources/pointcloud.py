@@ -40,6 +40,7 @@ class Cloud:
 
     def __init__(self, points: np.ndarray, origin, skipped: int, fmt: str, total: int) -> None:
         self.points, self.origin, self.skipped, self.format, self.total = points, origin, skipped, fmt, total
+        self.notes: list[str] = []
 
 
 def _err(path, msg: str) -> GridError:
@@ -126,6 +127,7 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
     if len(mode) != 1 or mode[0] not in ("ascii", "binary", "binary_compressed"):
         raise _err(path, f"bad PCD header: DATA {' '.join(mode)[:30]!r}: ascii, binary or binary_compressed")
     mode = mode[0]
+    extra = ""
     row = sum(s * c for s, c in zip(sizes, counts))
     check_memory(npts * (row + 48), f"{path}: {npts} points", limit)
     body = data[pos:]
@@ -155,9 +157,11 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
         if usize != npts * row:
             raise _err(path, f"wrong counts: the compressed block holds {usize} bytes, POINTS {npts} x {row} "
                              f"bytes expected")
-        if csize != len(body) - 8:
-            raise _err(path, f"truncated or trailing data: the compressed block is {len(body) - 8} bytes, "
-                             f"the header says {csize}")
+        if csize > len(body) - 8:
+            raise _err(path, f"truncated: the compressed block has {len(body) - 8} bytes, the header says {csize}")
+        if csize < len(body) - 8:  # PCL writes past the block (its reader ignores the rest), so do we
+            extra = f"{len(body) - 8 - csize} bytes after the compressed block ignored (as PCL does)"
+        body = body[:8 + csize]
         try:
             import lzf
         except ImportError:
@@ -180,7 +184,9 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
             off += n_b
         by = dict(cols)
         xyz = np.stack([by[i].astype(np.float64) for i in ix], axis=1) if npts else np.zeros((0, 3))
-    return _finite(path, xyz, vp[:3], f"pcd ({mode})")
+    cloud = _finite(path, xyz, vp[:3], f"pcd ({mode})")
+    cloud.notes = [extra] if extra else []
+    return cloud
 
 
 def read_ply(path: Path, limit: int | None = None) -> Cloud:
@@ -298,7 +304,7 @@ class PointCloudSource(Source):
         inside = np.all((w - m >= t) & (w + m <= t + frame.size), axis=1)
         notes = [f"{what}: {self.path.name}: {cl.format}, {cl.total} points, {len(w)} finite"
                  + (f", {cl.skipped} NaN or infinite skipped" if cl.skipped else "")
-                 + f"; margin {m:.4g} m"]
+                 + f"; margin {m:.4g} m"] + [f"{what}: {n}" for n in cl.notes]
         if not inside.all():
             k = int((~inside).sum())
             if not self.crop:
@@ -337,6 +343,8 @@ class PointCloudSource(Source):
         cl = read_cloud(path)
         facts: dict[str, Any] = {"format": cl.format, "points": cl.total, "finite": len(cl.points),
                                  "skipped_nonfinite": cl.skipped, "origin": cl.origin.tolist()}
+        if cl.notes:
+            facts["note_file"] = "; ".join(cl.notes)
         if len(cl.points):
             facts["solid_extent"] = [cl.points.min(axis=0).tolist(), cl.points.max(axis=0).tolist()]
             facts["note"] = ("the points' extent in the file's unit (metres unless the scenario sets units); "
