@@ -324,7 +324,7 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
             m = max(m, tolerance)  # no finer than the tolerance: what is still hit then is UNKNOWN
             if 0.5 * length >= 0.95 * m:
                 parts[(a, b)] = int(np.floor(length / (1.9 * m))) + 1
-        elif p in (a, b):
+        elif p in (a, b) and 0.5 * length > tolerance:
             parts[(a, b)] = 2
     if not any(p in e for e in parts):
         seg = graph.segment_names[int(graph.segment_of[p])]
