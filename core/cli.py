@@ -36,7 +36,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     v = sub.add_parser("verify", help="verify a scenario")
-    v.add_argument("scenario", help="scenario file (TOML)")
+    v.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                   help="scenario files (TOML) or glob patterns; several: the exit code is the worst (the largest)")
     v.add_argument("--backend", help="model checker (see `voxcegar plugins`; default explicit)")
     v.add_argument("--base", type=int, help="Base-resolution to start from (power of two; default 4)")
     v.add_argument("--max", type=int, dest="max", help="Max-resolution (power of two; default: the grid's)")
@@ -55,6 +56,10 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--report", metavar="PATH.html",
                    help="write a self-contained interactive 3D HTML report (the report extra: plotly)")
     v.add_argument("--quiet", "-q", action="store_true", help="no progress and no table, only the verdict line")
+    v.add_argument("--junit", metavar="PATH.xml",
+                   help="write JUnit XML: one test case per scenario, UNSAFE a failure, UNKNOWN or bad input an error")
+    v.add_argument("--format", choices=["text", "json"], default="text",
+                   help="json: the JSON report on stdout (a list for several scenarios), the rest on stderr")
     v.add_argument("--strict", action="store_true",
                    help="treat warnings (motion outside the grid, unfilled mesh, unreachable segment) as errors")
 
@@ -90,7 +95,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"verify": _verify, "info": _info, "plugins": _plugins, "install": _install,
+        return {"verify": _verify_all, "info": _info, "plugins": _plugins, "install": _install,
                 "sweep": _sweep}[args.command](args)
     except KeyboardInterrupt:
         print("voxcegar: interrupted", file=sys.stderr)
@@ -128,10 +133,10 @@ class _InputError(ValueError):
     pass
 
 
-def _console(quiet: bool) -> Any:
+def _console(quiet: bool, stderr: bool = False) -> Any:
     from rich.console import Console
     # a pipe or a file gets a table wide enough not to wrap; a terminal keeps its own width
-    return Console(stderr=False, quiet=quiet, highlight=False, emoji=False, width=None if sys.stdout.isatty() else 120)
+    return Console(stderr=stderr, quiet=quiet, highlight=False, emoji=False, width=None if sys.stdout.isatty() else 120)
 
 
 def _verify(args: argparse.Namespace) -> int:
@@ -191,9 +196,15 @@ def _verify(args: argparse.Namespace) -> int:
                                 paper_mode=args.paper_mode, clearance=scenario.clearance,
                                 notes=notes, warnings=list(scenario.warnings))
         report["seconds_total"] = round(time.perf_counter() - t0, 4)
-        print(_verdict_line(report), flush=True)
+        args.last_report = report
+        print(_verdict_line(report), flush=True, file=_human(args))
+        if not args.quiet:
+            from .report import what_next
+            print(what_next(report), flush=True, file=_human(args))
         if args.json:
             write_json(report, args.json)
+            if not args.quiet:
+                print(f"wrote {args.json}", file=sys.stderr)
         return EXIT_UNKNOWN
     notes, grid_warnings = split_warnings(notes)
     problem.warnings += grid_warnings
@@ -204,8 +215,8 @@ def _verify(args: argparse.Namespace) -> int:
         raise _InputError(f"{args.scenario}: --strict: {len(problem.warnings)} warning(s), the first: "
                           f"{problem.warnings[0]}")
 
-    console = _console(args.quiet)
-    tty = sys.stdout.isatty() and not args.quiet
+    console = _console(args.quiet, stderr=args.format == "json")
+    tty = _human(args).isatty() and not args.quiet
     progress, stop = _progress(tty, console)
     try:
         # the time limit counts from the start of the command, loading and preparation included
@@ -219,10 +230,11 @@ def _verify(args: argparse.Namespace) -> int:
                           refine=refiner.name, encoding=encoding.name, paper_mode=args.paper_mode)
     report["seconds_total"] = round(time.perf_counter() - t0, 4)
     _name_contact(report, problem, outcome, scenario)
+    args.last_report = report
     code = {"safe": EXIT_SAFE, "unsafe": EXIT_UNSAFE}.get(report["verdict"], EXIT_UNKNOWN)
     # the verdict first: an output step that fails afterwards must not hide it
     if args.quiet:
-        print(_verdict_line(report), flush=True)
+        print(_verdict_line(report), flush=True, file=_human(args))
     else:
         render(report, console)
     failed = []
@@ -247,6 +259,86 @@ def _verify(args: argparse.Namespace) -> int:
     for f in failed:
         print(f"voxcegar: error: could not write {f}", file=sys.stderr)
     return code  # the verdict's code even when an output failed (said on stderr above)
+
+
+def _human(args: argparse.Namespace) -> Any:
+    """Where the words for a person go: stdout, or stderr when stdout carries the JSON (--format json)."""
+    return sys.stderr if getattr(args, "format", "text") == "json" else sys.stdout
+
+
+#: the order of "worst" for several scenarios: the largest code wins (see _verify_all)
+def _scenario_files(patterns: Sequence[str]) -> list[str]:
+    """Scenario arguments -> files: a pattern with *, ? or [ is a glob (sorted; matching nothing is bad input)."""
+    import glob
+    out: list[str] = []
+    for pat in patterns:
+        if any(ch in pat for ch in "*?[") and not Path(pat).exists():
+            found = sorted(glob.glob(pat, recursive=True))
+            if not found:
+                raise _InputError(f"command line: {pat}: no scenario file matches")
+            out += found
+        else:
+            out.append(pat)
+    return list(dict.fromkeys(out))
+
+
+def _verify_all(args: argparse.Namespace) -> int:
+    """verify one or several scenarios. Exit code: the worst, i.e. the largest code of any scenario: an error
+    that kept a scenario from being judged (3 bad input, 4 plugin, 6 internal) over UNKNOWN (2: no answer, it may
+    hide a collision) over UNSAFE (1: a confirmed collision) over SAFE (0). Any code but 0 fails a CI gate."""
+    from .junit import CaseResult, write_junit
+    files = _scenario_files(args.scenarios)
+    many = len(files) > 1
+    outputs = {"--json": args.json, "--figure": args.figure, "--report": args.report}
+    for flag, path in outputs.items():
+        if path and many and "{stem}" not in path:
+            raise _InputError(f"command line: {flag} {path}: with several scenarios the path needs {{stem}} "
+                              f"(the scenario file's name without .toml), e.g. out/{{stem}}.json")
+    _check_writable("--junit", args.junit)
+    per_file = {f: {flag: (path.replace("{stem}", Path(f).stem) if path else None)
+                    for flag, path in outputs.items()} for f in files}
+    stems = [Path(f).stem for f in files]
+    if many and len(set(stems)) < len(stems) and any(outputs.values()):
+        dup = next(s for s in stems if stems.count(s) > 1)
+        raise _InputError(f"command line: two scenarios named {dup!r}: {{stem}} would give both the same output")
+    for f in files:  # every output path before any work
+        for flag, path in per_file[f].items():
+            _check_writable(flag, path)
+    results, reports = [], []
+    for f in files:
+        args.scenario, args.last_report = f, None
+        args.json, args.figure, args.report = (per_file[f][k] for k in ("--json", "--figure", "--report"))
+        t = time.perf_counter()
+        try:
+            code, err = _verify(args), None
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:
+            if args.debug:
+                raise
+            code, err = _classify(exc)
+            print(f"voxcegar: {err}", file=sys.stderr)
+        results.append(CaseResult(f, code, args.last_report, err, time.perf_counter() - t))
+        reports.append(args.last_report if args.last_report is not None else
+                       {"scenario": f, "verdict": None, "error": err, "exit_code": code})
+    if args.format == "json":
+        from .report import _jsonable
+        print(json.dumps(reports[0] if not many else reports, indent=2, default=_jsonable)
+              if (many or results[0].report is not None) else "", end="\n" if (many or results[0].report) else "")
+    if args.junit:
+        try:
+            write_junit(results, args.junit)
+            print(f"wrote {args.junit}", file=sys.stderr)
+        except OSError as exc:
+            print(f"voxcegar: error: could not write --junit: {exc}", file=sys.stderr)
+    if many:
+        worst = max(r.code for r in results)
+        print(f"{len(files)} scenarios: " + ", ".join(
+            f"{sum(1 for r in results if (r.report or {}).get('verdict') == v)} {v.upper()}"
+            for v in ("safe", "unsafe", "unknown")) + f", {sum(1 for r in results if r.report is None)} not run; "
+              f"exit {worst}", file=_human(args))
+        return worst
+    return results[0].code
 
 
 def _name_contact(report: dict[str, Any], problem: Any, outcome: Any, scenario: Any) -> None:

@@ -122,11 +122,11 @@ def render(report: dict[str, Any], console: Any) -> None:
                   str(len(it["refined"]) or ""), str(len(it.get("motion", [])) or ""))
     console.print(t)
     for n in meaning_notes(report):  # once, before the verdict: they change what it means
-        console.print(f"note: {escape(n)}")
+        console.print(f"note: {escape(n)}", soft_wrap=True)
     v = report["verdict"]
     colour = {"safe": "green", "unsafe": "red"}.get(v, "yellow")
     head, _, rest = verdict_text(report).partition(":")
-    console.print(f"[bold {colour}]{escape(head)}[/]:{escape(rest)}")
+    console.print(f"[bold {colour}]{escape(head)}[/]:{escape(rest)}", soft_wrap=True)
     if v == "safe":
         console.print(f"  after {len(report['iterations'])} checks, {report['refinements']} voxel and "
                       f"{report.get('motion_refinements', 0)} motion refinements, {report['seconds']:.2f} s")
@@ -149,7 +149,7 @@ def render(report: dict[str, Any], console: Any) -> None:
                       f"{report.get('motion_refinements', 0)} motion refinements, {report['seconds']:.2f} s")
     tip = what_next(report)
     if tip:
-        console.print(escape(tip))
+        console.print(escape(tip), soft_wrap=True)
 
 
 def locate_on_segment(graph: Any, refined: Any, contact: dict[str, Any]) -> dict[str, Any]:
