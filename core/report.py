@@ -128,6 +128,9 @@ def render(report: dict[str, Any], console: Any) -> None:
     head, _, rest = verdict_text(report).partition(":")
     console.print(f"[bold {colour}]{escape(head)}[/]:{escape(rest)}", soft_wrap=True)
     if v == "safe":
+        console.print("  " + (f"no sphere comes within the clearance of {_m(report['clearance'])} of the cell"
+                              if report.get("clearance") else "the gripper touches nothing")
+                      + " along every branch of the motion", soft_wrap=True)
         console.print(f"  after {len(report['iterations'])} checks, {report['refinements']} voxel and "
                       f"{report.get('motion_refinements', 0)} motion refinements, {report['seconds']:.2f} s")
     elif v == "unsafe":
@@ -195,9 +198,7 @@ def verdict_text(report: dict[str, Any]) -> str:
     """The verdict in one line, first, in the words of the cell: what touches what, where along which segment."""
     v = report["verdict"]
     if v == "safe":
-        what = (f"no sphere comes within the clearance of {_m(report['clearance'])} of the cell"
-                if report.get("clearance") else "the gripper touches nothing along every branch of the motion")
-        return f"SAFE (proof: {report['proof']}): {what}"
+        return f"SAFE (proof: {report['proof']})"  # the --quiet line scripts match: kept as it was
     if v == "unknown":
         return f"UNKNOWN: {report['reason']}"
     c = report["counterexample"]
