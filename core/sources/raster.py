@@ -187,6 +187,7 @@ def _resample_aligned(crop: np.ndarray, origin: Sequence[float], voxel: float, u
         if sign < 0:
             bounds = bounds[::-1]
             arr = np.flip(arr, axis=a)
+        bounds = [_snap(b) for b in bounds]
         k0 = [math.floor(bounds[i]) for i in range(m)]
         k1 = [math.ceil(bounds[i + 1]) - 1 for i in range(m)]
         if k0[0] < 0 or k1[-1] > n - 1:
@@ -215,6 +216,18 @@ def _resample_aligned(crop: np.ndarray, origin: Sequence[float], voxel: float, u
     out[x0:x0 + arr.shape[0], y0:y0 + arr.shape[1], z0:z0 + arr.shape[2]] |= arr
     return ("on the common lattice: copied voxel for voxel" if exact else
             "off the common lattice: every Max voxel meeting a SOLID source voxel's interior marked (exact)")
+
+
+SNAP = Fraction(1, 10 ** 9)  # voxels: a source voxel boundary this close to a lattice plane is on it
+
+
+def _snap(b: Fraction) -> Fraction:
+    """A boundary within SNAP (1e-9 voxel) of a lattice plane is taken as on it: the decimals a user writes
+    are not binary fractions (0.3 and 3 x 0.1 differ by 2.8e-17 m as doubles), and without this a grid
+    placed where its author meant it to sit on the lattice would grow by a voxel on every side. The
+    tolerance (stated in docs/sources.md) can shave a sliver at most 1e-9 voxel thick off a source voxel."""
+    r = round(b)
+    return Fraction(r) if abs(b - r) <= SNAP else b
 
 
 def _fmt(v) -> str:
