@@ -218,6 +218,9 @@ def read_xyz(path: Path, limit: int | None = None) -> Cloud:
         text = Path(path).read_bytes().decode("ascii")
     except UnicodeDecodeError as exc:
         raise _err(path, f"not an XYZ text file: non-ASCII byte at {exc.start}") from None
+    if text and not text.endswith("\n"):
+        raise _err(path, "truncated: the last line does not end with a newline (an XYZ file holds no count, "
+                         "so a file cut between lines cannot be told from a complete one)")
     rows, ncol = [], None
     for lineno, line in enumerate(text.splitlines(), 1):
         s = line.split("#", 1)[0].replace(",", " ").split()
