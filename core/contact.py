@@ -22,8 +22,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-#: relative rounding bound of the float64 distance computation (a stated tolerance, not a slack)
+#: the stated tolerance of the float64 computation: a distance within FLOAT_TOL * (1 + reach) metres of
+#: the reach (radius + clearance) counts as contact, so an exact tangent is not lost to rounding
 FLOAT_TOL = 1e-12
+
+
+def contact_reach(reach: float) -> float:
+    """The largest distance (metres) that counts as a contact for ``reach`` = radius + clearance."""
+    return float(reach) + FLOAT_TOL * (1.0 + abs(float(reach)))
 
 
 def point_box_distance(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -82,15 +88,15 @@ def segment_box_distance(a: Sequence[float], b: Sequence[float], lo: np.ndarray,
 
 def first_contact_t(a: Sequence[float], b: Sequence[float], lo: np.ndarray, hi: np.ndarray,
                     radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """For each box: the least t in [0, 1] where the segment comes within ``radius`` (NaN if never),
-    and the least distance along the segment.
+    """For each box: the least t in [0, 1] where the segment comes within ``radius`` (up to
+    FLOAT_TOL, see :func:`contact_reach`; NaN if never), and the least distance along the segment.
 
     a, b : (3,) metres; lo, hi : (N, 3); radius metres -> (t (N,), distance (N,) metres).
     """
     a = np.asarray(a, dtype=float)
     d = np.asarray(b, dtype=float) - a
     dist, tmin = segment_box_distance(a, b, lo, hi)
-    r2 = radius * radius
+    r2 = contact_reach(radius) ** 2
     t = np.full(len(dist), np.nan)
     hit = dist * dist <= r2
     if not hit.any():

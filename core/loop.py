@@ -16,7 +16,7 @@ import numpy as np
 
 from .abstraction import Abstraction, Snapshot
 from .analysis import Counterexample, analyse
-from .contact import Contact
+from .contact import FLOAT_TOL, Contact
 from .backend import Backend
 from .encode import EnvView, Encoding, build_model
 from .geometry import Stencil, union_rows
@@ -311,6 +311,8 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     for (a, b) in edges:
         length = float(np.linalg.norm(graph.positions[b] - graph.positions[a]))
         gap, voxel = _edge_margin(graph, stencil, g, a, b, 0.5 * length)
+        if gap <= FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance):
+            gap = min(gap, 0.0)  # a contact up to the stated float tolerance (core/contact.py)
         margin[(a, b)] = (gap, voxel, length)
         for q in (a, b):
             pose_margin[q] = min(pose_margin.get(q, np.inf), gap)
