@@ -79,7 +79,7 @@ def test_first_contact_of_a_run_names_the_step_the_fraction_and_the_voxel():
     run = np.array([[0.5, 1.5, 1.5], [1.0, 1.5, 1.5], [2.0, 1.5, 1.5]])
     c = first_contact(run, [((0, 0, 0), 0.25)], 0.0, occ, np.zeros(3), 1.0)
     assert c.step == 2 and c.voxel == (2, 1, 1)
-    assert c.fraction == pytest.approx(0.75, abs=1e-12)       # x = 1.75 = 2 - 0.25
+    assert c.fraction == pytest.approx(0.75, abs=1e-10)       # x = 1.75 = 2 - 0.25 (up to FLOAT_TOL)
     assert c.position == pytest.approx([1.75, 1.5, 1.5])
     assert c.penetration == pytest.approx(0.25) and c.distance == pytest.approx(-0.25)
     # an offset sphere touches first; its centre is reported
