@@ -29,7 +29,7 @@ from .scenario import Scenario
 
 
 #: motion refinement stops when a pose's inflation is below this (metres): the hit is then UNKNOWN
-MOTION_TOLERANCE = 1e-5
+MOTION_TOLERANCE = 1e-4
 
 
 class PrepareTimeout(Exception):
@@ -195,6 +195,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         if snapshots:
             out.snapshots.append(a.snapshot())
 
+    unresolved: dict[int, str] = {}  # pose -> why its near miss could not be settled
     snap()
     while True:
         if timed_out():
@@ -220,6 +221,9 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         it.verdict = res.verdict.value
         out.iterations.append(it)
         if res.verdict is Verdict.SAFE:
+            if unresolved:  # the proof left out near misses it could not settle: no SAFE
+                return _finish(out, t0, reason=f"{unresolved[min(unresolved)]}; the rest of the behaviour has no "
+                                               f"contact ({len(unresolved)} such pose(s) left out)")
             out.verdict, out.proof = Verdict.SAFE, res.proof.value  # type: ignore[union-attr]
             return _finish(out, t0)
         if res.verdict is Verdict.UNKNOWN:
@@ -277,7 +281,14 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         # a SOLID Max voxel is hit, but the exact robot does not touch it: refine the motion
         why = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
         if isinstance(why, str):
-            return _finish(out, t0, reason=why)
+            if cex.pose in unresolved:
+                return _finish(out, t0, reason=why)
+            # a near miss below the tolerance: SAFE is out of reach, but a real contact elsewhere may still
+            # be found (UNSAFE needs an exact contact, so leaving the pose's inflation out cannot make one up)
+            unresolved[cex.pose] = why
+            stencil.set_inflation(np.array([cex.pose]), np.zeros(1))
+            it.motion.append({"kind": "unresolved", "pose": cex.pose, "reason": why})
+            continue
         envelope = why
         out.motion_refinements += sum(1 for m in it.motion if m["kind"] == "motion")
 

@@ -226,3 +226,16 @@ def test_replay_accepts_the_real_trace_and_rejects_forgeries(wall):
         replay(model, _forged(trace, 1, ox=model.inputs["ox"].hi + 1))     # an out-of-range input
     with pytest.raises(TraceError, match="holds at every step"):
         replay(model, _forged(trace, trace.length - 1, ox=model.inputs["ox"].lo))  # no violation at the end
+
+
+def test_an_unsettled_near_miss_does_not_hide_a_later_contact(tmp_path):
+    """Below the tolerance the near miss beside the block is left out (never SAFE), and the search goes on:
+    the later step into the block is a real contact, so the answer is UNSAFE there."""
+    p = tmp_path / "beside_then_in.toml"
+    p.write_text(textwrap.dedent(BESIDE).replace("[[1.155, 1.3, 0.9], [1.155, 1.3, 1.5]]",
+                                                 "[[1.155, 1.3, 0.9], [1.155, 1.3, 1.5], [1.3, 1.3, 1.3]]"))
+    problem = load_problem(p, 16)
+    o = run(problem, explicit(), plugins.get_refiner("single")(), BoxesEncoding(), 16, motion_tolerance=0.011)
+    assert o.verdict is Verdict.UNSAFE and o.contact is not None
+    assert any(m["kind"] == "unresolved" for it in o.iterations for m in it.motion)
+    assert o.contact.position[2] > 1.3 and o.contact.position[0] > 1.155  # on the last step, not beside
