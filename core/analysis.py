@@ -53,7 +53,7 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
             abstraction: Abstraction) -> Counterexample:
     """Read pose and probe from a replayed trace and locate the hit leaf."""
     pose_var = model.meta["pose_var"]
-    steps = []
+    steps: list[dict[str, Any]] = []
     for s in trace.steps:
         p = int(s[pose_var])
         steps.append({"pose": p, "segment": graph.segment_names[int(graph.segment_of[p])],
@@ -67,7 +67,7 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     cex.max_voxels = stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy)
     g = abstraction.grid
     spheres = list(zip(stencil.offsets_m, stencil.radii))
-    poses = [st["pose"] for st in steps]
+    poses = [int(st["pose"]) for st in steps]
 
     def contact_of(run: list[int]) -> Optional[Contact]:
         return first_contact(graph.positions[run], spheres, stencil.clearance, g.occupancy, g.translate,

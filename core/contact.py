@@ -48,31 +48,31 @@ def _sq_dist_at(a: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray, t:
     return np.sum(gap * gap, axis=-1)
 
 
-def segment_box_distance(a: Sequence[float], b: Sequence[float], lo: np.ndarray,
+def segment_box_distance(a: "Sequence[float] | np.ndarray", b: "Sequence[float] | np.ndarray", lo: np.ndarray,
                          hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least distance from the segment ``[a, b]`` to each closed box, and where along it.
 
     a, b : (3,) metres; lo, hi : (N, 3) metres -> (distance (N,) metres, t (N,) in [0, 1]).
     A zero-length segment is a point (t = 0).
     """
-    a = np.asarray(a, dtype=float)
-    d = np.asarray(b, dtype=float) - a
+    a_ = np.asarray(a, dtype=float)
+    d = np.asarray(b, dtype=float) - a_
     lo = np.asarray(lo, dtype=float).reshape(-1, 3)
     hi = np.asarray(hi, dtype=float).reshape(-1, 3)
     n = len(lo)
     if n == 0:
         return np.zeros(0), np.zeros(0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        brk = np.concatenate([(lo - a) / d, (hi - a) / d], axis=1)          # (N, 6)
+        brk = np.concatenate([(lo - a_) / d, (hi - a_) / d], axis=1)          # (N, 6)
     brk = np.where(np.isfinite(brk), np.clip(brk, 0.0, 1.0), 0.0)
     knots = np.sort(np.concatenate([np.zeros((n, 1)), np.ones((n, 1)), brk], axis=1), axis=1)  # (N, 8)
     t0, t1 = knots[:, :-1], knots[:, 1:]                                    # (N, 7) pieces
     mid = 0.5 * (t0 + t1)
-    x = a[None, None, :] + mid[..., None] * d[None, None, :]                 # (N, 7, 3)
+    x = a_[None, None, :] + mid[..., None] * d[None, None, :]                 # (N, 7, 3)
     below = x < lo[:, None, :]
     above = x > hi[:, None, :]
-    # on a piece, f(t) = sum over active axes of (t d_i - e_i)^2, e_i the crossed face minus a_i
-    e = np.where(below, lo[:, None, :] - a, np.where(above, hi[:, None, :] - a, 0.0))
+    # on a_ piece, f(t) = sum over active axes of (t d_i - e_i)^2, e_i the crossed face minus a_i
+    e = np.where(below, lo[:, None, :] - a_, np.where(above, hi[:, None, :] - a_, 0.0))
     act = below | above
     dd = np.where(act, d * d, 0.0).sum(axis=-1)
     de = np.where(act, d * e, 0.0).sum(axis=-1)
@@ -80,22 +80,22 @@ def segment_box_distance(a: Sequence[float], b: Sequence[float], lo: np.ndarray,
         ts = np.where(dd > 0, de / dd, t0)
     ts = np.clip(ts, t0, t1)
     cand = np.concatenate([knots, ts], axis=1)                              # (N, 15)
-    f = _sq_dist_at(a, d, lo, hi, cand)
+    f = _sq_dist_at(a_, d, lo, hi, cand)
     k = np.argmin(f, axis=1)
     rows = np.arange(n)
     return np.sqrt(f[rows, k]), cand[rows, k]
 
 
-def first_contact_t(a: Sequence[float], b: Sequence[float], lo: np.ndarray, hi: np.ndarray,
-                    radius: float) -> tuple[np.ndarray, np.ndarray]:
+def first_contact_t(a: "Sequence[float] | np.ndarray", b: "Sequence[float] | np.ndarray", lo: np.ndarray,
+                    hi: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """For each box: the least t in [0, 1] where the segment comes within ``radius`` (up to
     FLOAT_TOL, see :func:`contact_reach`; NaN if never), and the least distance along the segment.
 
     a, b : (3,) metres; lo, hi : (N, 3); radius metres -> (t (N,), distance (N,) metres).
     """
-    a = np.asarray(a, dtype=float)
-    d = np.asarray(b, dtype=float) - a
-    dist, tmin = segment_box_distance(a, b, lo, hi)
+    a_ = np.asarray(a, dtype=float)
+    d = np.asarray(b, dtype=float) - a_
+    dist, tmin = segment_box_distance(a_, b, lo, hi)
     r2 = contact_reach(radius) ** 2
     t = np.full(len(dist), np.nan)
     hit = dist * dist <= r2
@@ -104,11 +104,11 @@ def first_contact_t(a: Sequence[float], b: Sequence[float], lo: np.ndarray, hi: 
     lo_h, hi_h = np.asarray(lo, float).reshape(-1, 3)[hit], np.asarray(hi, float).reshape(-1, 3)[hit]
     left = np.zeros(int(hit.sum()))
     right = tmin[hit].copy()
-    at0 = _sq_dist_at(a, d, lo_h, hi_h, left[:, None])[:, 0] <= r2
+    at0 = _sq_dist_at(a_, d, lo_h, hi_h, left[:, None])[:, 0] <= r2
     # invariant: f(right) <= r^2 and f(left) > r^2 (unless already in contact at t = 0)
     for _ in range(60):
         m = 0.5 * (left + right)
-        inside = _sq_dist_at(a, d, lo_h, hi_h, m[:, None])[:, 0] <= r2
+        inside = _sq_dist_at(a_, d, lo_h, hi_h, m[:, None])[:, 0] <= r2
         right = np.where(inside, m, right)
         left = np.where(inside, left, m)
     t[hit] = np.where(at0, 0.0, right)
@@ -183,7 +183,8 @@ def first_contact(centres: np.ndarray, spheres: Sequence[tuple[Sequence[float], 
             where = pa + tmin * (pb - pa)
             near = point_box_distance(where, lo[first], lo[first] + voxel_size)
             j = int(first[int(np.argmin(near))])
-            cand = (float(tmin), float(near.min()), s, tuple(int(v) for v in vox[j]), float(dist[j]))
+            v3 = (int(vox[j][0]), int(vox[j][1]), int(vox[j][2]))
+            cand = (float(tmin), float(near.min()), s, v3, float(dist[j]))
             if best is None or cand[:2] < best[:2]:
                 best = cand
         if best is not None:

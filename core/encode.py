@@ -45,7 +45,7 @@ class EnvView:
         return self._leaves
 
 
-def box_condition(lo: tuple[int, int, int], hi: tuple[int, int, int]) -> Expr:
+def box_condition(lo: "tuple[int, ...]", hi: "tuple[int, ...]") -> Expr:
     """vx, vy, vz within the Max-res index box [lo, hi] (inclusive)."""
     parts = []
     for v, a, b in zip((VX, VY, VZ), lo, hi):

@@ -87,7 +87,7 @@ class Stencil:
         spheres: [(offset (3,) metres, radius metres), ...], or one radius for a sphere at the pose;
         inflation: (P,) metres per pose (or one value for all), see ``PoseGraph.inflation``;
         clearance: metres kept from every SOLID voxel."""
-        if not isinstance(spheres, (list, tuple)):
+        if isinstance(spheres, (int, float)):
             spheres = [((0.0, 0.0, 0.0), float(spheres))]
         pos = np.asarray(positions, dtype=float).reshape(-1, 3)
         infl = np.broadcast_to(np.asarray(inflation, dtype=float), (len(pos),))

@@ -316,7 +316,7 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     hit_poses = _poses_touching_solid(stencil, occ)
     parts: dict[tuple[int, int], int] = {}
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
-    edges = graph.edges_of(hit_poses)
+    edges = graph.edges_of(hit_poses.tolist())
     margin: dict[tuple[int, int], tuple[float, tuple[int, int, int], float]] = {}
     pose_margin: dict[int, float] = {}
     for (a, b) in edges:
@@ -392,8 +392,8 @@ def _edge_margin(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, a: int, b: in
         d, _ = segment_box_distance(pa, pb, lo, lo + g.voxel_size)
         k = int(np.argmin(d))
         if float(d[k]) - r - stencil.clearance < best:
-            best, which = float(d[k]) - r - stencil.clearance, tuple(int(v) for v in vox[k])
-    return best, which  # type: ignore[return-value]
+            best, which = float(d[k]) - r - stencil.clearance, (int(vox[k][0]), int(vox[k][1]), int(vox[k][2]))
+    return best, which
 
 
 def _solid_in_leaf(cex: Counterexample, a: Optional[Abstraction]) -> np.ndarray:

@@ -159,7 +159,8 @@ def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
     order = [start] + [n for n in names if n != start]  # the start segment's first pose is pose 0
     wp = dict(segments)
     first: dict[str, int] = {}
-    pos, seg_of = [], []
+    pos: list[np.ndarray] = []
+    seg_of: list[np.ndarray] = []
     for name in order:
         poses = sample_polyline(wp[name], step)
         first[name] = sum(len(p) for p in pos)
