@@ -1,4 +1,4 @@
-"""Built-in source: OctoMap binary trees (.bt), read by a strict reader written to OctoMap's own source.
+"""Built-in source: OctoMap trees (.bt binary, .ot full), read by strict readers written to OctoMap's own source.
 
 Format (OctoMap 1.10, ``AbstractOcTree::readHeader`` and ``OccupancyOcTreeBase::readBinaryNode``): the first
 line ``# Octomap OcTree binary file``; header lines ``id OcTree``, ``size N`` (nodes in the tree), ``res R``
@@ -11,6 +11,11 @@ Child ``pos`` takes the upper half of its parent on x when ``pos & 1``, on y whe
 Strict: the header's ``size`` must equal the nodes read, the data must end where the tree ends, no inner
 node below depth 15. The pyoctomap binding (the package index's OctoMap) reads the same files; the tests
 compare this reader's leaves with it.
+
+``.ot`` (``AbstractOcTree::write``): first line ``# Octomap OcTree file``, the same header, then every node
+in preorder as a float32 log-odds and one byte of child-exists bits (``OcTreeDataNode::writeData``,
+``OcTreeBaseImpl::writeNodesRecurs``); see :func:`read_ot`. A leaf is occupied when its probability
+``1 / (1 + exp(-l))`` is at least ``occupancy_threshold`` (default 0.5, OctoMap's; the file stores none).
 
 Occupancy: the Max grid is the map's resolution, over the cube of the tree's leaves padded to a power of
 two (the single form); ``resolution`` coarser than that OR-pools. The octree's leaves are uniform blocks:
@@ -34,26 +39,30 @@ from .raster import resample_grid
 _DEPTH = 16
 _CENTER = 1 << 15
 _MAGIC = b"# Octomap OcTree binary file"
+_MAGIC_OT = b"# Octomap OcTree file"
 
 
 class Tree:
-    """Leaves of a .bt file: lo (L, 3) int64 keys of the low corner, size (L,) int64 in leaf cells,
-    occupied (L,) bool; res metres; nodes the header's size."""
+    """Leaves of a .bt or .ot file: lo (L, 3) int64 keys of the low corner, size (L,) int64 in leaf cells,
+    occupied (L,) bool; res metres; nodes the header's size; logodds (L,) float32 for a .ot (else None) and
+    threshold the occupancy probability ``occupied`` was decided at (a .ot; None for a .bt)."""
 
-    def __init__(self, lo, size, occupied, res, nodes) -> None:
+    def __init__(self, lo, size, occupied, res, nodes, logodds=None, threshold=None) -> None:
         self.lo, self.size, self.occupied, self.res, self.nodes = lo, size, occupied, res, nodes
+        self.logodds, self.threshold = logodds, threshold
 
 
 def _err(path, msg: str) -> GridError:
     return GridError(f"{path}: {msg}")
 
 
-def read_bt(path: Path, limit: int | None = None) -> Tree:
-    limit = grid_memory_limit() if limit is None else limit
-    data = Path(path).read_bytes()
-    check_memory(len(data) * 40, f"{path}: reading the file", limit)
-    if not data.startswith(_MAGIC):
-        raise _err(path, "bad header: the first line is not '# Octomap OcTree binary file' (not a .bt file)")
+def _header(path, data: bytes, magic: bytes, what: str) -> tuple[int, float, bytes]:
+    """The header both formats share (``AbstractOcTree::readHeader``, strict): -> (size, res, body)."""
+    if not data.startswith(magic):
+        other = {_MAGIC: ".bt", _MAGIC_OT: ".ot"}
+        hint = next((f": it is a {w} file (name it {w})" for m, w in other.items() if m != magic
+                     and data.startswith(m)), f" (not a {what} file)")
+        raise _err(path, f"bad header: the first line is not {magic.decode()!r}{hint}")
     pos, tid, size, res = 0, None, None, None
     while True:
         end = data.find(b"\n", pos)
@@ -82,12 +91,19 @@ def read_bt(path: Path, limit: int | None = None) -> Tree:
         except ValueError:
             raise _err(path, f"bad header: {key} {val[:30]!r}: not a number") from None
     if tid != "OcTree":
-        raise _err(path, f"bad header: id {tid!r}: only OcTree binary files are read")
+        raise _err(path, f"bad header: id {tid!r}: only OcTree {what} files are read")
     if size is None or size < 0:
         raise _err(path, f"bad header: size {size!r}: missing or negative")
     if res is None or not (math.isfinite(res) and 1e-6 <= res <= 1e3):
         raise _err(path, f"bad header: res {res!r}: must be a finite resolution in metres (1e-6 .. 1e3)")
-    body = data[pos:]
+    return size, res, data[pos:]
+
+
+def read_bt(path: Path, limit: int | None = None) -> Tree:
+    limit = grid_memory_limit() if limit is None else limit
+    data = Path(path).read_bytes()
+    check_memory(len(data) * 40, f"{path}: reading the file", limit)
+    size, res, body = _header(path, data, _MAGIC, ".bt")
     if size == 0:
         if body:
             raise _err(path, f"bad node count: size 0 but {len(body)} data bytes follow")
@@ -135,6 +151,100 @@ def read_bt(path: Path, limit: int | None = None) -> Tree:
     return Tree(lo, half, codes[jj, pp] == 2, res, nodes)
 
 
+def occupied_at(logodds: np.ndarray, threshold: float) -> np.ndarray:
+    """(L,) float32 log-odds -> (L,) bool: occupied when the probability 1 / (1 + exp(-l)) >= threshold.
+
+    Decided conservatively over the three ways to round it: OctoMap's own test (``l >= logodds(t)`` with the
+    threshold's log-odds rounded to float32, ``isNodeOccupied`` after ``setOccupancyThres``), the same in
+    float64, and the probability in float64. A leaf any of them calls occupied is occupied, so no leaf the
+    library calls occupied is free here.
+    """
+    t = float(threshold)
+    l64 = math.log(t / (1.0 - t))
+    cut = min(l64, float(np.float32(l64)))
+    lo = np.asarray(logodds, dtype=np.float64)
+    with np.errstate(over="ignore"):
+        prob = 1.0 / (1.0 + np.exp(-lo))
+    return (lo >= cut) | (prob >= t)
+
+
+# the set bits (child positions, ascending) of each children byte
+_KIDS = [tuple(i for i in range(8) if b >> i & 1) for b in range(256)]
+
+
+def read_ot(path: Path, threshold: float = 0.5, limit: int | None = None) -> Tree:
+    """A .ot file (``AbstractOcTree::write``: the header, then ``OcTreeBaseImpl::writeNodesRecurs``: every
+    node in depth-first preorder as its float32 log-odds (little-endian, as written on x86/ARM) and one byte
+    whose bit i says child i exists, its children's records following in order).
+
+    Strict: exactly ``size`` records of 5 bytes, the tree ending with the last one, no child below depth 16,
+    every value finite. A node without children is a leaf; its occupancy is ``occupied_at(l, threshold)``.
+    """
+    limit = grid_memory_limit() if limit is None else limit
+    data = Path(path).read_bytes()
+    check_memory(len(data) * 40, f"{path}: reading the file", limit)
+    size, res, body = _header(path, data, _MAGIC_OT, ".ot")
+    if size == 0:
+        if body:
+            raise _err(path, f"bad node count: size 0 but {len(body)} data bytes follow")
+        z = np.zeros((0, 3), dtype=np.int64)
+        return Tree(z, np.zeros(0, np.int64), np.zeros(0, bool), res, 0, np.zeros(0, np.float32), threshold)
+    if len(body) < 5 * size:
+        raise _err(path, f"truncated: the header says size {size} (5 bytes per node), the data holds "
+                         f"{len(body)} bytes")
+    if len(body) > 5 * size:
+        raise _err(path, f"trailing data: the header says size {size} (5 bytes per node), the data holds "
+                         f"{len(body)} bytes")
+    rec = np.frombuffer(body, dtype=np.uint8).reshape(size, 5)
+    values = rec[:, :4].copy().view("<f4").reshape(size)
+    bad = np.flatnonzero(~np.isfinite(values))
+    if len(bad):
+        raise _err(path, f"bad node value: node {int(bad[0])} has log-odds {float(values[bad[0]])!r} "
+                         f"(must be finite)")
+    kids = rec[:, 4].tolist()
+    cx, cy, cz, dep = [0] * size, [0] * size, [0] * size, [0] * size
+    nxt = 1
+    stack = [(0, _KIDS[kids[0]], 0)]  # (node, its child positions, next slot)
+    while stack:
+        j, ks, k = stack[-1]
+        if k == len(ks):
+            stack.pop()
+            continue
+        stack[-1] = (j, ks, k + 1)
+        if nxt >= size:
+            raise _err(path, f"bad node count: the tree needs more than the header's size {size} nodes")
+        d = dep[j] + 1
+        if d > _DEPTH:
+            raise _err(path, f"bad tree: a node at depth {d} (leaves are at depth {_DEPTH} at most)")
+        p = ks[k]
+        half = 1 << (_DEPTH - d)
+        cx[nxt] = cx[j] + half * (p & 1)
+        cy[nxt] = cy[j] + half * (p >> 1 & 1)
+        cz[nxt] = cz[j] + half * (p >> 2 & 1)
+        dep[nxt] = d
+        if kids[nxt]:
+            stack.append((nxt, _KIDS[kids[nxt]], 0))
+        nxt += 1
+    if nxt != size:
+        raise _err(path, f"bad node count: the tree ends after {nxt} nodes, the header says size {size}")
+    corner = np.stack([np.asarray(cx), np.asarray(cy), np.asarray(cz)], axis=1).astype(np.int64)
+    depth = np.asarray(dep, dtype=np.int64)
+    leaf = rec[:, 4] == 0
+    logodds = values[leaf]
+    return Tree(corner[leaf], (1 << (_DEPTH - depth[leaf])).astype(np.int64), occupied_at(logodds, threshold),
+                res, size, logodds, threshold)
+
+
+def read_octree(path: Path, threshold: float | None = None, limit: int | None = None) -> Tree:
+    """A .ot (by its suffix; ``threshold`` default 0.5) or a .bt file (anything else; no threshold)."""
+    if Path(path).suffix.lower() == ".ot":
+        return read_ot(path, 0.5 if threshold is None else threshold, limit)
+    if threshold is not None:
+        raise _err(path, "occupancy_threshold: only for .ot files (a .bt stores occupied or free, not a "
+                         "probability)")
+    return read_bt(path, limit)
+
+
 def dense(tree: Tree, unknown: str, path, limit: int | None = None) -> tuple[VoxelGrid, list[str]]:
     """The map at its own resolution: the cube of its leaves (side a power of two) -> VoxelGrid."""
     if len(tree.lo) == 0:
@@ -165,33 +275,44 @@ def dense(tree: Tree, unknown: str, path, limit: int | None = None) -> tuple[Vox
 
 class OctoMapSource(Source):
     name = "octomap"
-    description = "an OctoMap .bt file: occupied leaves SOLID; unknown space SOLID (default) or free"
-    keys = ("unknown", "resolution")
-    part_keys = ("unknown",)
-    suffixes = (".bt",)
+    description = ("an OctoMap .bt or .ot file: occupied leaves SOLID (.ot: probability >= occupancy_threshold); "
+                   "unknown space SOLID (default) or free")
+    keys = ("unknown", "resolution", "occupancy_threshold")
+    part_keys = ("unknown", "occupancy_threshold")
+    suffixes = (".bt", ".ot")
     is_grid = True
 
-    def __init__(self, path, unknown="solid", resolution=None) -> None:
-        self.path, self.unknown, self.resolution = path, unknown, resolution
+    def __init__(self, path, unknown="solid", resolution=None, threshold=None) -> None:
+        self.path, self.unknown, self.resolution, self.threshold = path, unknown, resolution, threshold
         self._grid = None
 
     @classmethod
     def parse(cls, c, table, prefix, base_dir, part):
         from ..scenario import _env_path
         path = _env_path(c, table[cls.name], f"{prefix}.{cls.name}", base_dir)
-        if path.suffix.lower() == ".ot":
-            raise c.fail(f"{prefix}.{cls.name}", table[cls.name],
-                         ".ot (full probabilities) files are not read yet; write the map as .bt "
-                         "(octomap's convert_octree, or OcTree.writeBinary)")
         unknown = c.string(table.get("unknown", "solid"), f"{prefix}.unknown")
         if unknown not in ("free", "solid"):
             raise c.fail(f"{prefix}.unknown", unknown, "must be \"solid\" or \"free\"")
         resolution = c.pow2(table["resolution"], f"{prefix}.resolution") if "resolution" in table else None
-        return cls(path, unknown, resolution)
+        threshold = None
+        if "occupancy_threshold" in table:
+            key = f"{prefix}.occupancy_threshold"
+            threshold = c.number(table["occupancy_threshold"], key)
+            if not 0.0 < threshold < 1.0:
+                raise c.fail(key, table["occupancy_threshold"], "must be a probability strictly between 0 and 1")
+            if path.suffix.lower() != ".ot":
+                raise c.fail(key, table["occupancy_threshold"],
+                             f"only for .ot files (probabilities); {path.name} is a .bt (occupied or free only)")
+        return cls(path, unknown, resolution, threshold)
 
     def _read(self):
         if self._grid is None:
-            self._grid = dense(read_bt(self.path), self.unknown, self.path)
+            tree = read_octree(self.path, self.threshold)
+            grid, notes = dense(tree, self.unknown, self.path)
+            if tree.threshold is not None:
+                notes = notes + [f"{self.path}: .ot leaves occupied at probability >= {tree.threshold:g} "
+                                 f"(log-odds >= {math.log(tree.threshold / (1 - tree.threshold)):.6g})"]
+            self._grid = grid, notes
         return self._grid
 
     def load(self, source=None):
@@ -223,17 +344,20 @@ class OctoMapSource(Source):
 
     @classmethod
     def info(cls, path) -> dict[str, Any]:
-        tree = read_bt(path)
+        tree = read_octree(path)
         occ = tree.occupied
         lo = (tree.lo[occ] - _CENTER) * tree.res
         hi = (tree.lo[occ] + tree.size[occ, None] - _CENTER) * tree.res
         alo = (tree.lo - _CENTER) * tree.res
         ahi = (tree.lo + tree.size[:, None] - _CENTER) * tree.res
         span = int(((tree.lo + tree.size[:, None]).max(axis=0) - tree.lo.min(axis=0)).max()) if len(tree.lo) else 0
-        return {"format": "octomap (.bt)", "res": tree.res, "nodes": tree.nodes, "leaves": int(len(tree.lo)),
-                "occupied_leaves": int(occ.sum()),
-                "extent": [alo.min(axis=0).tolist(), ahi.max(axis=0).tolist()] if len(tree.lo) else None,
-                "solid_extent": [lo.min(axis=0).tolist(), hi.max(axis=0).tolist()] if occ.any() else None,
-                "resolution": next_pow2(span) if span else None,
-                "note": "solid_extent: the occupied leaves (unknown = \"free\"); with unknown = \"solid\" the whole "
-                        "map cube not observed free is SOLID too"}
+        out = {"format": "octomap (.ot)" if tree.threshold is not None else "octomap (.bt)", "res": tree.res,
+               "nodes": tree.nodes, "leaves": int(len(tree.lo)), "occupied_leaves": int(occ.sum()),
+               "extent": [alo.min(axis=0).tolist(), ahi.max(axis=0).tolist()] if len(tree.lo) else None,
+               "solid_extent": [lo.min(axis=0).tolist(), hi.max(axis=0).tolist()] if occ.any() else None,
+               "resolution": next_pow2(span) if span else None,
+               "note": "solid_extent: the occupied leaves (unknown = \"free\"); with unknown = \"solid\" the whole "
+                       "map cube not observed free is SOLID too"}
+        if tree.threshold is not None:
+            out["occupancy_threshold"] = tree.threshold
+        return out
