@@ -4,7 +4,7 @@ to open it (navigation to the first drawn frame of the 3D scene, read from the p
     python bench/bench_report.py [--runs 5] [--max 128] [--base 4]
 
 Prints a table and writes bench/results/bench_report.csv. Done when: under 10 MB and under 3 s (median).
-Needs the report extra (plotly) and Debian's chromium.
+Needs Debian's chromium (plotly.js is vendored in core/assets).
 """
 
 from __future__ import annotations

@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--keep-files", action="store_true", help="SMV backends: keep the model and trace files")
     v.add_argument("--figure", metavar="PATH.png", help="draw the evolution of the abstract grid")
     v.add_argument("--report", metavar="PATH.html",
-                   help="write a self-contained interactive 3D HTML report (the report extra: plotly)")
+                   help="write a self-contained interactive 3D HTML report (plotly.js is vendored: nothing extra)")
     v.add_argument("--quiet", "-q", action="store_true", help="no progress and no table, only the verdict line")
     v.add_argument("--junit", metavar="PATH.xml",
                    help="write JUnit XML: one test case per scenario, UNSAFE a failure, UNKNOWN or bad input an error")
@@ -167,7 +167,9 @@ def _verify(args: argparse.Namespace) -> int:
     if args.figure:
         _need("matplotlib", "--figure", "figures")
     if args.report:
-        _need("plotly", "--report", "report")
+        from .html import PLOTLY_JS
+        if not PLOTLY_JS.is_file():  # the vendored plotly.js is package data; without it, the plotly package's
+            _need("plotly", "--report", "report")
 
     grid, notes = load_grid(scenario.environment, source=str(args.scenario))
     src = "command line" if args.max is not None else args.scenario

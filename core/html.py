@@ -1,7 +1,7 @@
 """The HTML report (``voxcegar verify --report PATH.html``): one self-contained file, offline, 3D.
 
-The page holds plotly.js (the ``plotly`` package's offline bundle, MIT, inline), the figure's data and the
-report's text; it loads nothing (a Content-Security-Policy ``default-src 'none'`` with the hashes of its
+The page holds plotly.js (the gl3d partial bundle vendored in ``core/assets``, MIT, inline; the full bundle
+of the ``plotly`` package only if that file is missing), the figure's data and the report's text; it loads nothing (a Content-Security-Policy ``default-src 'none'`` with the hashes of its
 own two scripts says so to the browser). What it draws:
 
 - the cell: the SOLID Max-res voxels within ``NEAR`` metres of the motion's spheres, merged into boxes
@@ -31,6 +31,9 @@ import numpy as np
 NEAR = 0.10          # metres beyond the spheres' reach around the motion in which the cell is drawn
 MAX_BOXES = 12_000   # merged boxes of the cell drawn at most
 MAX_SNAPSHOTS = 60   # abstraction steps on the slider at most (evenly chosen, first and last kept)
+ASSETS = Path(__file__).resolve().parent / "assets"
+PLOTLY_JS = ASSETS / "plotly-gl3d.min.js"   # npm plotly.js-gl3d-dist-min (core/assets/README.md)
+PLOTLY_JS_VERSION = "4.1.1"
 RES_COLOURS = ["#fde725", "#b5de2b", "#6ece58", "#35b779", "#1f9e89", "#26828e", "#31688e", "#3e4989",
                "#482878", "#440154"]  # viridis, coarse (light) to fine (dark)
 
@@ -139,6 +142,50 @@ def cell_boxes(grid: Any, centres: np.ndarray, reach: float, limit: int = MAX_BO
 
 # --------------------------------------------------------------------------------------------- the figure
 
+def _typed(a: Any, kind: str) -> dict[str, str]:
+    """A numpy array as plotly.js's typed-array spec (little-endian, base64): kind "f" float32, "i" indices."""
+    a = np.asarray(a)
+    if kind == "f":
+        dt, code = "<f4", "f4"
+    else:
+        top = int(a.max()) if a.size else 0
+        dt, code = ("<u2", "u2") if top < 1 << 16 else ("<u4", "u4")
+    return {"dtype": code, "bdata": base64.b64encode(np.ascontiguousarray(a, dtype=dt).tobytes()).decode()}
+
+
+def _mesh3d(x: Any, y: Any, z: Any, i: Any, j: Any, k: Any, **kw: Any) -> dict[str, Any]:
+    return {"type": "mesh3d", "x": _typed(x, "f"), "y": _typed(y, "f"), "z": _typed(z, "f"),
+            "i": _typed(i, "i"), "j": _typed(j, "i"), "k": _typed(k, "i"), **kw}
+
+
+def _scatter3d(x: Any, y: Any, z: Any, **kw: Any) -> dict[str, Any]:
+    def col(v: Any) -> Any:
+        if isinstance(v, np.ndarray):
+            return _typed(v, "f") if v.dtype.kind == "f" else v.tolist()
+        return [None if q is None else float(q) for q in v]
+    return {"type": "scatter3d", "x": col(x), "y": col(y), "z": col(z), **kw}
+
+
+class _Fig:
+    """The figure as plain plotly.js JSON (no plotly Python package needed). ``lazy`` traces keep only their
+    style in ``data``; their arrays go in ``lazy`` and the page fills them in when the slider first shows them."""
+
+    def __init__(self) -> None:
+        self.data: list[dict[str, Any]] = []
+        self.layout: dict[str, Any] = {}
+        self.lazy: dict[str, dict[str, Any]] = {}
+
+    def add_trace(self, trace: dict[str, Any], lazy: bool = False) -> None:
+        if lazy:
+            keys = [q for q in ("x", "y", "z", "i", "j", "k") if q in trace]
+            self.lazy[str(len(self.data))] = {q: trace[q] for q in keys}
+            trace = {**trace, **{q: [] for q in keys}}
+        self.data.append(trace)
+
+    def to_json_dict(self) -> dict[str, Any]:
+        return {"data": self.data, "layout": self.layout, "lazy": self.lazy}
+
+
 def _snapshot_leaves(snap: Any) -> list[tuple[int, np.ndarray]]:
     from .figure import solid_leaves
     _, values, leaf_res = snap
@@ -147,8 +194,6 @@ def _snapshot_leaves(snap: Any) -> list[tuple[int, np.ndarray]]:
 
 def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     """The plotly figure (as a dict) and facts about what it draws (for the page's notes)."""
-    import plotly.graph_objects as go
-
     grid = problem.grid
     graph = problem.graph
     rgraph = getattr(outcome, "graph", None) or graph
@@ -159,13 +204,13 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
     centres = (rgraph.positions[:, None, :] + offsets[None]).reshape(-1, 3)
     reach = max(radii) + float(problem.clearance) + NEAR
     cell = cell_boxes(grid, centres, reach)
-    fig = go.Figure()
+    fig = _Fig()
     facts: dict[str, Any] = {"cell": cell}
 
     static = 0
     if cell["boxes"]:
         v, tri = _box_mesh(cell["lo"], cell["hi"])
-        fig.add_trace(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
+        fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
                                 color="#9a9a9a", opacity=1.0, flatshading=True, name="cell (SOLID Max voxels)",
                                 showlegend=True, hoverinfo="skip",
                                 lighting={"ambient": 0.55, "diffuse": 0.7, "specular": 0.05}))
@@ -173,7 +218,7 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
     for s, name in enumerate(graph.segment_names):
         pts = graph.positions[graph.segment_of == s]
         if len(pts):
-            fig.add_trace(go.Scatter3d(x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="lines",
+            fig.add_trace(_scatter3d(x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="lines",
                                        line={"color": "#1f77b4", "width": 4}, name=f"segment {_e(name)}",
                                        legendgroup="trajectory", showlegend=s == 0 or len(graph.segment_names) <= 8,
                                        hovertemplate=f"segment {_e(name)}<extra></extra>"))
@@ -186,24 +231,24 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
             cut = next((i for i, st in enumerate(c["steps"]) if st["pose"] == k["to_pose"]), len(path) - 1)
             path = path[:cut] + [k["position"]] if cut > 0 else [k["position"]]
         p = np.asarray(path, dtype=float)
-        fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="lines", name="counterexample run",
+        fig.add_trace(_scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="lines", name="counterexample run",
                                    line={"color": "#d62728", "width": 7}, hoverinfo="skip"))
         static += 1
         at = np.asarray(k["position"] if k is not None else c["position"], dtype=float)
-        fig.add_trace(go.Scatter3d(x=[at[0]], y=[at[1]], z=[at[2]], mode="markers", name="first contact",
+        fig.add_trace(_scatter3d(x=[at[0]], y=[at[1]], z=[at[2]], mode="markers", name="first contact",
                                    marker={"color": "#000000", "size": 6, "symbol": "diamond"},
                                    hovertemplate="first contact<br>%{x:.4f}, %{y:.4f}, %{z:.4f} m<extra></extra>"))
         static += 1
         if c["voxel"]["box"] is not None:
             lo, hi = (np.asarray(b, dtype=float)[None] for b in c["voxel"]["box"])
             v, tri = _box_mesh(lo, hi)
-            fig.add_trace(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
+            fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
                                     color="#ff2020", opacity=1.0, flatshading=True, name="contacted voxel",
                                     showlegend=True, hoverinfo="skip"))
             static += 1
         for s_i, (off, r) in enumerate(zip(offsets, radii)):
             v, tri = _sphere_mesh(at - offsets[k["sphere"] if k else 0] + off, r)
-            fig.add_trace(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
+            fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
                                     color="#ff7f0e", opacity=0.35, name="gripper at the contact",
                                     legendgroup="robot", showlegend=s_i == 0, hoverinfo="skip"))
             static += 1
@@ -232,15 +277,15 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
                 lo = t + leaves * size
                 v, tri = _box_mesh(lo, lo + size)
                 li = levels.index(r)
-                fig.add_trace(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
+                fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
                                         color=RES_COLOURS[min(li, len(RES_COLOURS) - 1)], flatshading=True,
                                         opacity=0.15 + 0.55 * li / max(1, len(levels) - 1), visible=False,
                                         name=f"SOLID leaves at {r}", showlegend=True, hoverinfo="name",
-                                        legendgroup=f"res{r}"))
+                                        legendgroup=f"res{r}"), lazy=True)
                 idx.append(len(fig.data) - 1)
         if it.get("hit"):
             pts = _box_lines(*it["hit"]["box"])
-            fig.add_trace(go.Scatter3d(x=[p and p[0] for p in pts], y=[p and p[1] for p in pts],
+            fig.add_trace(_scatter3d(x=[p and p[0] for p in pts], y=[p and p[1] for p in pts],
                                        z=[p and p[2] for p in pts], mode="lines", visible=False,
                                        line={"color": "#e377c2", "width": 6},
                                        name=f"hit leaf of check {it['index']} (res {it['hit']['resolution']})"))
@@ -261,7 +306,11 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
     hi = np.minimum(centres.max(axis=0) + reach, t + grid.scale)
     axis = {ax: {"title": {"text": f"{ax} (m)"}, "range": [float(lo[n]), float(hi[n])]}
             for n, ax in enumerate("xyz")}
-    fig.update_layout(
+    axis_style = {"backgroundcolor": "#E5ECF6", "gridcolor": "white", "linecolor": "white", "showbackground": True,
+                  "ticks": "", "zerolinecolor": "white", "gridwidth": 2}  # plotly's default template, 3D part
+    for a in axis.values():
+        a.update(axis_style)
+    fig.layout.update(
         scene={"aspectmode": "manual", "aspectratio": {ax: float((hi[n] - lo[n]) / (hi - lo).max())
                                                        for n, ax in enumerate("xyz")},
                "xaxis": axis["x"], "yaxis": axis["y"], "zaxis": axis["z"],
@@ -272,7 +321,8 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
                   "steps": steps}] if groups else [],
     )
     facts["range"] = [lo.tolist(), hi.tolist()]
-    return fig.to_plotly_json(), facts
+    facts["lazy_traces"] = len(fig.lazy)
+    return fig.to_json_dict(), facts
 
 
 # ------------------------------------------------------------------------------------------------ the page
@@ -284,19 +334,43 @@ def _e(text: Any) -> str:
 
 def _js_json(obj: Any) -> str:
     """JSON that is safe inside a <script>: no '<', '>', '&' or line separators left raw."""
-    import plotly.io as pio
-    s = pio.to_json(obj, validate=False, engine="json") if isinstance(obj, dict) and "data" in obj \
-        else json.dumps(obj, default=str)
+    s = json.dumps(obj, default=_json_default, separators=(",", ":"))
     for a, b in (("<", "\\u003c"), (">", "\\u003e"), ("&", "\\u0026"), ("\u2028", "\\u2028"),
                  ("\u2029", "\\u2029")):
         s = s.replace(a, b)
     return s
 
 
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)
+
+
+def plotly_js_source() -> tuple[str, str]:
+    """(plotly.js source, what it is): the vendored gl3d bundle, else the ``plotly`` package's full bundle."""
+    if PLOTLY_JS.is_file():
+        return PLOTLY_JS.read_text(encoding="utf-8"), _plotly_label()
+    try:
+        from plotly.offline import get_plotlyjs
+    except ImportError:
+        raise RuntimeError(f"{PLOTLY_JS} is missing (a broken install) and the plotly package is not "
+                           f"installed: reinstall voxcegar") from None
+    return get_plotlyjs(), _plotly_label()
+
+
+def _plotly_label() -> str:
+    if PLOTLY_JS.is_file():
+        return f"plotly.js {PLOTLY_JS_VERSION} (gl3d bundle, vendored)"
+    return f"plotly.js from the plotly package {_version('plotly')} (full bundle)"
+
+
 def versions(report: dict[str, Any]) -> dict[str, str]:
     from importlib import metadata
     out = {"voxcegar": _version("voxcegar"), "python": platform.python_version(), "numpy": np.__version__,
-           "plotly": _version("plotly"), "backend": f"{report.get('backend')} ({report.get('backend_detail')})"}
+           "plotly": _plotly_label(), "backend": f"{report.get('backend')} ({report.get('backend_detail')})"}
     del metadata
     return out
 
@@ -332,7 +406,16 @@ window.addEventListener('error',function(x){e.push(String(x.message));b.dataset.
 _DRAW = """
 (function(){var b=document.body,t0=performance.now();
 try{var fig=FIGURE;
- Plotly.newPlot('plot',fig.data,fig.layout,{displaylogo:false,responsive:true,plotGlPixelRatio:Math.max(1,window.devicePixelRatio||1)}).then(function(gd){
+ var lazy=fig.lazy||{},T={f4:Float32Array,u2:Uint16Array,u4:Uint32Array};
+ function dec(s){var b=atob(s.bdata),u=new Uint8Array(b.length);for(var i=0;i<b.length;i++)u[i]=b.charCodeAt(i);
+  return new T[s.dtype](u.buffer);}
+ function fill(gd){var ids=[],up={};Object.keys(lazy).forEach(function(k){var i=+k;
+   if(gd.data[i]&&gd.data[i].visible===true){var a=lazy[k];delete lazy[k];ids.push(i);
+    Object.keys(a).forEach(function(q){(up[q]=up[q]||[]).push(dec(a[q]));});}});
+  if(ids.length)Plotly.restyle(gd,up,ids);}
+ Plotly.newPlot('plot',fig.data,fig.layout,{displaylogo:false,responsive:true,plotGlPixelRatio:Math.max(1,window.devicePixelRatio||1),
+  modeBarButtonsToRemove:['resetCameraLastSave3d']}).then(function(gd){
+  gd.on('plotly_restyle',function(){fill(gd);});
   requestAnimationFrame(function(){requestAnimationFrame(function(){
    var c=gd.querySelector('canvas');var gl=c&&(c.getContext('webgl')||c.getContext('experimental-webgl'));
    b.dataset.canvas=c?(c.width+'x'+c.height):'none';b.dataset.webgl=gl?'yes':'no';
@@ -348,7 +431,6 @@ try{var fig=FIGURE;
 
 def render_html(report: dict[str, Any], problem: Any, outcome: Any, scenario_text: Optional[str] = None) -> str:
     """The whole page as a string."""
-    from plotly.offline import get_plotlyjs
     from .report import meaning_notes, verdict_text, what_next
 
     fig, facts = build_figure(report, problem, outcome)
@@ -445,7 +527,7 @@ def render_html(report: dict[str, Any], problem: Any, outcome: Any, scenario_tex
         "</body></html>",
     ]
     page = "\n".join(p for p in parts if p)
-    plotly_js = get_plotlyjs()
+    plotly_js, _ = plotly_js_source()
     if "</script" in plotly_js.lower():  # cannot close our tag early: '<\/' means '/' to JavaScript
         import re
         plotly_js = re.sub(r"</(script)", r"<\\/\1", plotly_js, flags=re.IGNORECASE)

@@ -39,7 +39,6 @@ def browser():
 
 @pytest.fixture(scope="module")
 def collision(tmp_path_factory):
-    need("plotly")
     d = tmp_path_factory.mktemp("collision")
     p = cli("verify", PP / "collision.toml", "--backend", "explicit", "--base", 4, "--max", 128,
             "--report", d / "report.html", "--json", d / "report.json")
@@ -70,7 +69,6 @@ waypoints = [[0.1, 0.5, 0.3], [0.9, 0.5, 0.3]]
 
 @pytest.fixture(scope="module")
 def hostile(tmp_path_factory):
-    need("plotly")
     d = tmp_path_factory.mktemp("hostile")
     f = hostile_scenario(d)
     p = cli("verify", f, "--report", d / "report.html", "--json", d / "report.json")
@@ -101,6 +99,20 @@ def test_page_is_self_contained_and_escapes_names(hostile):
     assert HOSTILE not in page  # never raw
     assert "default-src 'none'" in page
     assert page.count("<script") == 4  # probe, the JSON data, plotly, the drawing: nothing injected
+
+
+def test_vendored_plotly_js_is_the_npm_bundle_and_is_package_data():
+    import hashlib
+    import tomllib
+    from voxcegar.core.html import ASSETS, PLOTLY_JS, PLOTLY_JS_VERSION
+    sums = dict(line.split()[::-1] for line in (ASSETS / "SHA256SUMS").read_text().splitlines())
+    for name in ("plotly-gl3d.min.js", "LICENSE"):
+        assert hashlib.sha256((ASSETS / name).read_bytes()).hexdigest() == sums[name], name
+    head = PLOTLY_JS.read_text(encoding="utf-8")[:200]
+    assert f"plotly.js (gl3d - minified) v{PLOTLY_JS_VERSION}" in head
+    assert PLOTLY_JS_VERSION in (ASSETS / "README.md").read_text()
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    assert "assets/plotly-gl3d.min.js" in data["voxcegar.core"] and "assets/LICENSE" in data["voxcegar.core"]
 
 
 def test_report_path_is_checked_before_work(tmp_path):
