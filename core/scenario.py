@@ -311,13 +311,11 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
     validates its own keys.
     """
     from . import plugins
-    from .sources import UNITS, parse_place
-    from .sources.compose import Part
 
     table = plugins.sources()
     names = tuple(table)
     allowed = tuple(dict.fromkeys(_ALL_ENV_KEYS + tuple(k for cls in table.values() for k in (cls.name,) + cls.keys)
-                                  + ("part",)))
+                                  + ("part", "place")))
     env = c.table(value, "environment", allowed)
     kinds = [k for k in names if k in env]
     if "part" in env:
@@ -325,12 +323,7 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
             if k not in ("part", "bounds", "resolution"):
                 raise c.fail(f"environment.{k}", v, "unknown key beside [[environment.part]]; allowed: "
                                                     "part, bounds, resolution (the source keys go in a part)")
-        bounds = None
-        if "bounds" in env:
-            b = c.table(env["bounds"], "environment.bounds", ("min", "size"))
-            bounds = (c.coordinate(c.required(b, "environment.bounds", "min"), "environment.bounds.min"),
-                      c.length(c.required(b, "environment.bounds", "size"), "environment.bounds.size"))
-        resolution = c.pow2(env["resolution"], "environment.resolution") if "resolution" in env else None
+        bounds, resolution = _frame_keys(c, env)
         items = c.list_(env["part"], "environment.part")
         if not items:
             raise c.fail("environment.part", items, "needs at least one part")
@@ -343,16 +336,7 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
             if len(found) != 1:
                 raise c.fail(key, item, f"set exactly one source ({', '.join(names)}); got "
                                         f"{' and '.join(found) if found else 'none'}")
-            cls = table[found[0]]
-            own = (cls.name,) + (cls.keys if cls.part_keys is None else cls.part_keys) + ("units", "place")
-            for k, v in item.items():
-                if k not in own:
-                    raise c.fail(_join(key, k), v, f"unknown key for a {cls.name} part; allowed: {', '.join(own)}")
-            units = c.string(item.get("units", "m"), f"{key}.units")
-            if units not in UNITS:
-                raise c.fail(f"{key}.units", units, f"unknown unit; allowed: {', '.join(UNITS)}")
-            place = parse_place(c, item["place"], f"{key}.place") if "place" in item else parse_place(c, {}, key)
-            parts.append(Part(cls.parse(c, item, key, base_dir, True), UNITS[units], place, key))
+            parts.append(_part(c, table[found[0]], item, key, base_dir))
         return Environment(kind="composed", parts=parts, bounds_min=bounds[0] if bounds else None,
                            bounds_size=bounds[1] if bounds else None, resolution=resolution)
     if not kinds:
@@ -364,12 +348,52 @@ def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -
     kind = kinds[0]
     cls = table[kind]
     own = (kind,) + cls.keys
+    if "place" in env or ("units" in env and "units" not in own):
+        # `place` (or `units` for a source without its own) in the single form: the same as one part, with
+        # bounds and resolution (when the part does not take them itself) those of the composed grid
+        part_own = (cls.keys if cls.part_keys is None else cls.part_keys)
+        frame = {k: env[k] for k in ("bounds", "resolution") if k in env and k not in part_own}
+        bounds, resolution = _frame_keys(c, frame)
+        item = {k: v for k, v in env.items() if k not in frame}
+        part = _part(c, cls, item, "environment", base_dir)
+        return Environment(kind="composed", parts=[part], bounds_min=bounds[0] if bounds else None,
+                           bounds_size=bounds[1] if bounds else None, resolution=resolution)
     for k, v in env.items():
         if k not in own:
-            raise c.fail(f"environment.{k}", v, f"unknown key for a {kind} environment; allowed: {', '.join(own)}")
+            raise c.fail(f"environment.{k}", v, f"unknown key for a {kind} environment; allowed: "
+                                                f"{', '.join(own + tuple(k for k in ('units', 'place') if k not in own))}")
     src = cls.parse(c, env, "environment", base_dir, False)
     fields = {k: v for k, v in src.environment_fields().items() if k in Environment.__dataclass_fields__}
     return Environment(kind=kind, source=src, **fields)
+
+
+def _frame_keys(c: _Checker, env: dict) -> tuple[tuple | None, int | None]:
+    """environment.bounds -> (min, size) or None, environment.resolution -> int or None."""
+    bounds = None
+    if "bounds" in env:
+        b = c.table(env["bounds"], "environment.bounds", ("min", "size"))
+        bounds = (c.coordinate(c.required(b, "environment.bounds", "min"), "environment.bounds.min"),
+                  c.length(c.required(b, "environment.bounds", "size"), "environment.bounds.size"))
+    resolution = c.pow2(env["resolution"], "environment.resolution") if "resolution" in env else None
+    return bounds, resolution
+
+
+def _part(c: _Checker, cls: type, item: dict, key: str, base_dir: Path):
+    """One part (an [[environment.part]] table, or the single form with `place`): source, units, place."""
+    from .sources import UNITS, parse_place
+    from .sources.compose import Part
+    own = (cls.name,) + (cls.keys if cls.part_keys is None else cls.part_keys) + ("units", "place")
+    for k, v in item.items():
+        if k not in own:
+            raise c.fail(_join(key, k), v, f"unknown key for a {cls.name} part; allowed: {', '.join(own)}"
+                         + ("" if key.startswith("environment.part") else
+                            " (with place or units the single form is one part: bounds and resolution "
+                            "are the composed grid's)"))
+    units = c.string(item.get("units", "m"), f"{key}.units")
+    if units not in UNITS:
+        raise c.fail(f"{key}.units", units, f"unknown unit; allowed: {', '.join(UNITS)}")
+    place = parse_place(c, item["place"], f"{key}.place") if "place" in item else parse_place(c, {}, key)
+    return Part(cls.parse(c, item, key, base_dir, True), UNITS[units], place, key)
 
 
 def _mesh_environment(c: _Checker, env: dict, base_dir: Path) -> Environment:
