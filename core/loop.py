@@ -314,40 +314,29 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
         return envelope  # exact rows touch fewer voxels: the envelope stays a cover
     h = graph.inflation()
     hit_poses = _poses_touching_solid(stencil, occ)
-    parts: dict[tuple[int, int], int] = {}
+    parts: dict[tuple[int, int], "int | list[float]"] = {}
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
-    edges = graph.edges_of(hit_poses.tolist())
-    margin: dict[tuple[int, int], tuple[float, tuple[int, int, int], float]] = {}
-    pose_margin: dict[int, float] = {}
-    for (a, b) in edges:
-        length = float(np.linalg.norm(graph.positions[b] - graph.positions[a]))
-        gap, voxel = _edge_margin(graph, stencil, g, a, b, 0.5 * length)
-        if gap <= FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance):
-            gap = min(gap, 0.0)  # a contact up to the stated float tolerance (core/contact.py)
-        margin[(a, b)] = (gap, voxel, length)
-        for q in (a, b):
-            pose_margin[q] = min(pose_margin.get(q, np.inf), gap)
+    contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)
+    budget = [MAX_POSES - graph.n_poses]
+    for (a, b) in graph.edges_of(hit_poses.tolist()):
+        pa, pb = graph.positions[a], graph.positions[b]
+        gap, voxel = _edge_margin(stencil, g, pa, pb)
         if p in (a, b) and gap < focus_gap:
             focus_gap, focus_voxel = gap, voxel
-    for (a, b), (gap, _, length) in margin.items():
-        # a pose's inflation is its longest half-step: keep each below its ends' smallest margin (an end
-        # with a contact step keeps that step's inflation: its hits are real contacts of some run)
-        if gap > 0:
-            m = min(v for v in (pose_margin[a], pose_margin[b], gap) if v > 0)
-            m = max(m, tolerance)  # no finer than the tolerance: what is still hit then is UNKNOWN
-            if 0.5 * length >= 0.95 * m:
-                parts[(a, b)] = int(np.floor(length / (1.9 * m))) + 1
-        elif p in (a, b) and 0.5 * length > tolerance:
-            parts[(a, b)] = 2
+        if gap > contact_tol:
+            cuts = _adaptive_cuts(stencil, g, pa, pb, gap, 0.0, 1.0, tolerance, budget)
+            if cuts:
+                parts[(a, b)] = cuts
+        elif p in (a, b) and 0.5 * float(np.linalg.norm(pb - pa)) > tolerance:
+            parts[(a, b)] = 2  # a contact step at the pose: halve it, so the pose progresses
+    if budget[0] < 0:
+        return (f"motion refinement would need more than {MAX_POSES} poses to resolve the near misses around "
+                f"pose {p}")
     if not any(p in e for e in parts):
         seg = graph.segment_names[int(graph.segment_of[p])]
         return (f"within {max(focus_gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} "
                 f"(Max-res voxel {list(focus_voxel)}): below the motion tolerance of {tolerance:g} m, so neither "
                 f"contact nor clearance can be shown")
-    added = sum(k - 1 for k in parts.values())
-    if graph.n_poses + added > MAX_POSES:
-        return (f"motion refinement would need {graph.n_poses + added} poses (over the limit of {MAX_POSES}) to "
-                f"resolve near misses around pose {p}")
     n_before = graph.n_poses
     new = graph.resample(parts)
     h2 = graph.inflation()
@@ -375,25 +364,43 @@ def _poses_touching_solid(stencil: Stencil, occ: np.ndarray) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
-def _edge_margin(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, a: int, b: int,
-                 reach: float) -> tuple[float, tuple[int, int, int]]:
-    """How far (metres) the exact robot moving a -> b stays beyond radius + clearance from every SOLID
-    Max voxel (negative: a contact), looking up to ``reach`` beyond; and the nearest voxel."""
+def _edge_margin(stencil: Stencil, g: VoxelGrid, pa: np.ndarray, pb: np.ndarray) -> tuple[float, tuple[int, int, int]]:
+    """How far (metres) the exact robot moving pa -> pb (pose points) stays beyond radius + clearance from
+    every SOLID Max voxel (negative: a contact), looking up to half the step beyond; and the nearest voxel."""
     from .contact import segment_box_distance, solid_voxels_near
     best, which = np.inf, (0, 0, 0)
+    reach = 0.5 * float(np.linalg.norm(pb - pa))
     for off, r in zip(stencil.offsets_m, stencil.radii):
-        pa, pb = graph.positions[a] + np.asarray(off), graph.positions[b] + np.asarray(off)
+        sa, sb = pa + np.asarray(off), pb + np.asarray(off)
         far = r + stencil.clearance + reach + g.voxel_size
-        vox = solid_voxels_near(g.occupancy, g.translate, g.voxel_size, np.minimum(pa, pb) - far,
-                                np.maximum(pa, pb) + far)
+        vox = solid_voxels_near(g.occupancy, g.translate, g.voxel_size, np.minimum(sa, sb) - far,
+                                np.maximum(sa, sb) + far)
         if not len(vox):
             continue
         lo = g.translate + vox * g.voxel_size
-        d, _ = segment_box_distance(pa, pb, lo, lo + g.voxel_size)
+        d, _ = segment_box_distance(sa, sb, lo, lo + g.voxel_size)
         k = int(np.argmin(d))
         if float(d[k]) - r - stencil.clearance < best:
             best, which = float(d[k]) - r - stencil.clearance, (int(vox[k][0]), int(vox[k][1]), int(vox[k][2]))
     return best, which
+
+
+def _adaptive_cuts(stencil: Stencil, g: VoxelGrid, pa: np.ndarray, pb: np.ndarray, gap: float, t0: float,
+                   t1: float, tolerance: float, budget: list[int], depth: int = 0) -> list[float]:
+    """Fractions in (t0, t1) at which to cut the step pa -> pb (its part t0..t1) so that every part's half-length
+    is below 0.95 of its own margin (no finer than ``tolerance``): then the inflation of every pose on it
+    stays below its distance to the SOLID voxels (docs/geometry.md). Bisection: fine only near the miss."""
+    a, b = pa + t0 * (pb - pa), pa + t1 * (pb - pa)
+    half = 0.5 * float(np.linalg.norm(b - a))
+    if half < 0.95 * max(gap, tolerance) or depth > 48 or budget[0] < 0:
+        return []
+    tm = 0.5 * (t0 + t1)
+    budget[0] -= 1
+    m = pa + tm * (pb - pa)
+    gl, _ = _edge_margin(stencil, g, a, m)
+    gr, _ = _edge_margin(stencil, g, m, b)
+    return (_adaptive_cuts(stencil, g, pa, pb, max(gl, gap), t0, tm, tolerance, budget, depth + 1) + [tm]
+            + _adaptive_cuts(stencil, g, pa, pb, max(gr, gap), tm, t1, tolerance, budget, depth + 1))
 
 
 def _solid_in_leaf(cex: Counterexample, a: Optional[Abstraction]) -> np.ndarray:

@@ -95,24 +95,26 @@ class PoseGraph:
                if q != p and (p in want or q in want)}
         return sorted(out)
 
-    def resample(self, parts: "Mapping[tuple[int, int], int]") -> list[int]:
-        """Motion refinement: cut each step (p, q) into ``parts[(p, q)]`` equal steps, in place.
+    def resample(self, parts: "Mapping[tuple[int, int], int | Sequence[float]]") -> list[int]:
+        """Motion refinement: cut steps (p, q) in place, each into ``parts[(p, q)]`` equal steps or at the
+        given fractions (increasing, strictly between 0 and 1).
 
         The new poses lie on the straight step and get the next free ids (existing ids never change);
         they belong to the segment of the step's target pose. Returns the ids of the new poses."""
         pos, seg, new = [self.positions], [self.segment_of], []
         n = self.n_poses
         for (p, q), k in sorted(parts.items()):
-            if k < 2 or q not in self.successors[p]:
+            t = (np.arange(1, k, dtype=float) / k if isinstance(k, (int, np.integer))
+                 else np.asarray(k, dtype=float))
+            if not len(t) or q not in self.successors[p]:
                 continue
-            t = np.arange(1, k, dtype=float)[:, None] / k
-            pos.append(self.positions[p] + t * (self.positions[q] - self.positions[p]))
-            seg.append(np.full(k - 1, self.segment_of[q]))
-            ids = list(range(n, n + k - 1))
+            pos.append(self.positions[p] + t[:, None] * (self.positions[q] - self.positions[p]))
+            seg.append(np.full(len(t), self.segment_of[q]))
+            ids = list(range(n, n + len(t)))
             self.successors[p] = tuple(ids[0] if s == q else s for s in self.successors[p])
             self.successors.extend([(i + 1,) for i in ids[:-1]] + [(q,)])
             new += ids
-            n += k - 1
+            n += len(t)
         self.positions = np.concatenate(pos)
         self.segment_of = np.concatenate(seg)
         return new
