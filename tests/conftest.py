@@ -11,7 +11,8 @@ os.environ["VOXCEGAR_PLUGINS"] = ""
 
 SHARED = pathlib.Path(__file__).resolve().parents[1].parent / "shared"
 EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
-EXTRAS = {"distributed": "dask", "dask": "dask", "cvc5": "cvc5", "trimesh": "mesh", "matplotlib": "figures"}
+EXTRAS = {"distributed": "dask", "dask": "dask", "cvc5": "cvc5", "trimesh": "mesh", "matplotlib": "figures",
+          "plyfile": "pointcloud", "lzf": "pointcloud", "pyoctomap": "test", "pypcd4": "test"}
 
 
 def under_ci() -> bool:
