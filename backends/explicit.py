@@ -9,13 +9,14 @@ so the answer is deterministic.
 
 from __future__ import annotations
 
-import itertools
 import time
 from typing import Any, Optional
 
 import numpy as np
 
 from voxcegar.core.backend import Backend, ModelNotSupported
+from voxcegar.core.explore import (Exploration, InputGrid, StateSpace, combined_size, next_inputs, state_count,
+                                   transition_key)
 from voxcegar.core.hookspecs import hookimpl
 from voxcegar.core.model import Bounds, Model, evaluate, reads
 from voxcegar.core.result import CheckResult, ProgressFn, Proof, Trace, Verdict
@@ -26,85 +27,11 @@ _CHUNK = 1 << 20
 
 def _check_int64(model: Model) -> None:
     """Refuse a model some subexpression of which could overflow numpy's int64."""
-    b = Bounds(model)
-    for e in (list(model.defines.values()) + list(model.invariants.values())
-              + [o for opts in list(model.init.values()) + list(model.next.values()) for o in opts]):
-        b(e)
     limit = 1 << 62
-    for lo, hi in list(b.memo.values()) + [t.span() for t in list(model.state.values())
-                                           + list(model.inputs.values())]:
+    for lo, hi in Bounds(model).all_spans():
         if lo < -limit or hi > limit:
             raise ModelNotSupported(f"explicit: a value in {lo}..{hi} does not fit "
                                     "its 64-bit arithmetic")
-
-
-def _domain(t: Any) -> np.ndarray:
-    lo, hi = t.span()
-    return np.arange(lo, hi + 1, dtype=np.int64)
-
-
-class _InputGrid:
-    """The Cartesian product of the given inputs' domains, as flat columns."""
-
-    def __init__(self, model: Model, names: list[str]) -> None:
-        self.names = names
-        doms = [_domain(model.inputs[n]) for n in names]
-        if names:
-            mesh = np.meshgrid(*doms, indexing="ij")
-            self.cols = {n: m.ravel() for n, m in zip(names, mesh)}
-            self.size = int(mesh[0].size)
-        else:
-            self.cols, self.size = {}, 1
-
-
-class _Reach:
-    """Breadth-first exploration of one behaviour, extended on demand.
-
-    The refinement loop changes only the environment between checks, so the
-    reachable states of the same init/next (and the defines they read) are kept
-    and reused: an exact cache keyed by those expressions, not a guess.
-    """
-
-    def __init__(self, model: Model, nxt_grid: _InputGrid, use_bitmap: bool, total: int,
-                 encode: Any, decode: Any, init_keys: np.ndarray) -> None:
-        self.model, self.grid, self.encode, self.decode = model, nxt_grid, encode, decode
-        self.use_bitmap = use_bitmap
-        self.visited_bits = np.zeros(total, dtype=bool) if use_bitmap else None
-        self.visited_set: set[int] = set()
-        self.parent: dict[int, tuple[int, int]] = {}  # key -> (parent key, next-input index)
-        self.layers: list[np.ndarray] = [init_keys]
-        self._mark(init_keys)
-        self.explored = int(init_keys.size)
-        self.complete = False
-
-    def _mark(self, keys: np.ndarray) -> None:
-        if self.use_bitmap:
-            self.visited_bits[keys] = True
-        else:
-            self.visited_set.update(int(k) for k in keys)
-
-    def extend(self) -> bool:
-        """Add the next layer; False when the exploration is complete."""
-        if self.complete:
-            return False
-        frontier = self.layers[-1]
-        succ, par, inp = ExplicitBackend._successors(self.model, frontier, self.decode, self.encode, self.grid)
-        if self.use_bitmap:
-            new = ~self.visited_bits[succ]
-        else:
-            new = np.array([int(k) not in self.visited_set for k in succ], dtype=bool)
-        succ, par, inp = succ[new], par[new], inp[new]
-        succ, first = np.unique(succ, return_index=True)
-        par, inp = par[first], inp[first]
-        if succ.size == 0:
-            self.complete = True
-            return False
-        self._mark(succ)
-        for k, p, i in zip(succ.tolist(), par.tolist(), inp.tolist()):
-            self.parent[k] = (p, i)
-        self.explored += int(succ.size)
-        self.layers.append(succ)
-        return True
 
 
 class ExplicitBackend(Backend):
@@ -119,59 +46,36 @@ class ExplicitBackend(Backend):
 
     def __init__(self, **opts: Any) -> None:
         super().__init__(**opts)
-        self._cache: dict[Any, _Reach] = {}
+        self._cache: dict[Any, Exploration] = {}
 
     def check(self, model: Model, *, timeout: Optional[float] = None,
               progress: Optional[ProgressFn] = None) -> CheckResult:
         t0 = time.perf_counter()
         model.validate()
-        svars = list(model.state)
         _check_int64(model)
-        spans = [model.state[v].span() for v in svars]  # not the domains: a range may be huge
-        total = 1
-        for a, b in spans:
-            total *= b - a + 1
+        total = state_count(model)
         if total >= 1 << 62:
             raise ModelNotSupported(f"explicit: a state space of {total} values does not "
                                     "fit its 64-bit state keys")
-        lo = np.array([a for a, _ in spans], dtype=np.int64)
-        radix = np.array([b - a + 1 for a, b in spans], dtype=np.int64)
-        stride = np.ones(len(svars), dtype=np.int64)
-        for i in range(len(svars) - 2, -1, -1):
-            stride[i] = stride[i + 1] * radix[i + 1]
-
-        def encode(cols: dict[str, np.ndarray]) -> np.ndarray:
-            key = np.zeros(len(next(iter(cols.values()))), dtype=np.int64)
-            for i, v in enumerate(svars):
-                key += (cols[v] - lo[i]) * stride[i]
-            return key
-
-        def decode(keys: np.ndarray) -> dict[str, np.ndarray]:
-            return {v: (keys // stride[i]) % radix[i] + lo[i] for i, v in enumerate(svars)}
-
-        next_exprs = [e for o in model.next.values() for e in o]
-        next_vars, next_defines = reads(model, next_exprs)
-        next_inputs = sorted(next_vars & set(model.inputs))
+        nxt_inputs = next_inputs(model)
         inv_inputs = sorted(reads(model, list(model.invariants.values()))[0] & set(model.inputs))
-        for names in (next_inputs, inv_inputs):
-            n = int(np.prod([model.inputs[x].size() for x in names] or [1]))
+        for names in (nxt_inputs, inv_inputs):
+            n = combined_size(model.inputs, names)
             if n > self.opts["input_limit"]:
                 return self._unknown(f"inputs {', '.join(names)} have {n} combined values, over input_limit", t0, 0)
-        nxt_grid = _InputGrid(model, next_inputs)
-        inv_grid = _InputGrid(model, inv_inputs)
+        inv_grid = InputGrid(model, inv_inputs)
 
-        key = (tuple(model.state.items()), tuple((n, model.inputs[n]) for n in next_inputs),
-               tuple(model.init.items()), tuple(model.next.items()),
-               tuple((d, model.defines[d]) for d in sorted(next_defines)))
+        # the refinement loop changes only the environment between checks, so the reachable
+        # states of the same init/next (and the defines they read) are kept and reused: an
+        # exact cache keyed by those expressions, not a guess
+        key = transition_key(model, nxt_inputs)
         reach = self._cache.get(key)
         reused = reach is not None
         if reach is None:
-            init_vals = [sorted({int(evaluate(o, {}, model)) for o in model.init[v]}) for v in svars]
-            init_keys = np.unique(encode({v: np.array(c, dtype=np.int64) for v, c in
-                                          zip(svars, zip(*itertools.product(*init_vals)))}))
-            reach = _Reach(model, nxt_grid, total <= (1 << 28), total, encode, decode, init_keys)
+            reach = Exploration(model, StateSpace(model), InputGrid(model, nxt_inputs))
             self._cache = {key: reach}  # keep one behaviour: the loop never changes it
         reach.model = model  # next reads only the cached defines, identical in this model
+        decode = reach.space.decode
 
         checked = 0  # layers checked so far
         while True:
@@ -200,8 +104,7 @@ class ExplicitBackend(Backend):
             layer_of = np.repeat(np.arange(checked, end), [len(p) for p in part])
             hit = self._violations(model, keys, layer_of, decode, inv_grid)
             if hit is not None:
-                return self._trace(model, hit, reach.parent, decode, nxt_grid, inv_grid, reach.explored, t0,
-                                   reused)
+                return self._trace(model, hit, reach, inv_grid, t0, reused)
             checked = end
 
     # ------------------------------------------------------------ helpers
@@ -211,7 +114,7 @@ class ExplicitBackend(Backend):
                            seconds=time.perf_counter() - t0, stats={"states": explored})
 
     def _violations(self, model: Model, keys: np.ndarray, layer_of: np.ndarray, decode: Any,
-                    grid: _InputGrid) -> Optional[tuple[int, int, int]]:
+                    grid: InputGrid) -> Optional[tuple[int, int, int]]:
         """(layer, state key, input index) of the least (layer, key, input) violation, or None."""
         order = np.lexsort((keys, layer_of))
         keys, layer_of = keys[order], layer_of[order]
@@ -229,36 +132,10 @@ class ExplicitBackend(Backend):
                 return int(layer_of[s + r]), int(part[r]), int(c)
         return None
 
-    @staticmethod
-    def _successors(model: Model, keys: np.ndarray, decode: Any, encode: Any,
-                    grid: _InputGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """All successor keys, with their parent key and next-input index."""
-        env: dict[str, Any] = {v: c[:, None] for v, c in decode(keys).items()}
-        env.update({n: c[None, :] for n, c in grid.cols.items()})
-        shape = (keys.size, grid.size)
-        cache: dict[str, Any] = {}
-        per_var = []
-        for v in model.state:
-            opts = [np.broadcast_to(evaluate(o, env, model, cache), shape).astype(np.int64)
-                    for o in model.next[v]]
-            per_var.append(opts)
-        succ, par, inp = [], [], []
-        pk = np.broadcast_to(keys[:, None], shape).ravel()
-        ik = np.broadcast_to(np.arange(grid.size)[None, :], shape).ravel()
-        for combo in itertools.product(*per_var):
-            cols = {v: c.ravel() for v, c in zip(model.state, combo)}
-            for v, c in cols.items():
-                lo, hi = model.state[v].span()
-                if not ((c >= lo) & (c <= hi)).all():
-                    raise ValueError(f"model {model.name}: next value of {v} leaves its range")
-            succ.append(encode(cols))
-            par.append(pk)
-            inp.append(ik)
-        return np.concatenate(succ), np.concatenate(par), np.concatenate(inp)
-
-    def _trace(self, model: Model, found: tuple[int, int, int], parent: dict[int, tuple[int, int]],
-               decode: Any, nxt_grid: _InputGrid, inv_grid: _InputGrid, explored: int,
+    def _trace(self, model: Model, found: tuple[int, int, int], reach: Exploration, inv_grid: InputGrid,
                t0: float, reused: bool) -> CheckResult:
+        parent, decode, nxt_grid, explored = reach.parent, reach.space.decode, reach.grid, reach.explored
+        assert parent is not None
         depth, key, inv_idx = found
         chain = [(key, None)]
         while chain[-1][0] in parent:

@@ -323,6 +323,13 @@ class Model:
             visit(n, ())
         return order
 
+    def expressions(self) -> list[Expr]:
+        """Every top-level expression: the defines, the invariants, then every init and next option."""
+        out = list(self.defines.values()) + list(self.invariants.values())
+        out += [e for opts in self.init.values() for e in opts]
+        out += [e for opts in self.next.values() for e in opts]
+        return out
+
     def validate(self) -> "Model":
         """Check names, references and structure; raise ModelError. Returns self."""
         names = list(self.state) + list(self.inputs) + list(self.defines)
@@ -342,10 +349,7 @@ class Model:
                 raise ModelError(f"init/next of undeclared state variable {v}")
         if not self.invariants:
             raise ModelError("a model needs at least one invariant")
-        exprs = list(self.defines.values()) + list(self.invariants.values())
-        exprs += [e for opts in self.init.values() for e in opts]
-        exprs += [e for opts in self.next.values() for e in opts]
-        for e in exprs:
+        for e in self.expressions():
             for n in free_names(e):
                 if n not in known:
                     raise ModelError(f"undeclared name {n}")
@@ -528,6 +532,40 @@ class Bounds:
         raise TypeError(f"no bounds for {x!r}")
 
 
+    def all_spans(self) -> list[tuple[int, int]]:
+        """Visit every expression of the model: the intervals of every node and of every variable's type."""
+        for e in self.model.expressions():
+            self(e)
+        types = list(self.model.state.values()) + list(self.model.inputs.values())
+        return list(self.memo.values()) + [t.span() for t in types]
+
+
+def lookup_runs(x: Lookup, lo: int, hi: int) -> list[tuple[int, int, int]]:
+    """(first, last, value) of the maximal runs of equal values of ``x`` over the indices lo..hi, in order.
+
+    Indices outside the table give ``x.default``. Empty when lo > hi. The backends turn the runs
+    into a comparison tree on the index (bmc: ``index < first``, SMV: ``index <= last``).
+    """
+    runs: list[list[int]] = []
+    if lo > hi:
+        return []
+
+    def add(first: int, last: int, value: int) -> None:
+        if runs and runs[-1][2] == value:
+            runs[-1][1] = last
+        else:
+            runs.append([first, last, value])
+
+    n = len(x.table)
+    if lo < 0:
+        add(lo, min(hi, -1), x.default)
+    for i in range(max(lo, 0), min(hi, n - 1) + 1):
+        add(i, i, x.table[i])
+    if hi >= n:
+        add(max(n, lo), hi, x.default)
+    return [(a, b, v) for a, b, v in runs]
+
+
 def bounds(e: Expr, model: Model) -> tuple[int, int]:
     """A sound integer interval [lo, hi] for ``e`` (booleans give [0, 1])."""
     return Bounds(model)(e)
@@ -609,8 +647,7 @@ def format_model(model: Model) -> str:
 def size_of(model: Model) -> int:
     """Number of expression nodes in the model (a backend-neutral size measure)."""
     count = 0
-    stack: list[Expr] = list(model.defines.values()) + list(model.invariants.values())
-    stack += [e for o in list(model.init.values()) + list(model.next.values()) for e in o]
+    stack = model.expressions()
     while stack:
         x = stack.pop()
         count += 1 + (len(x.table) if isinstance(x, Lookup) else 0)

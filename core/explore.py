@@ -1,0 +1,213 @@
+"""Explicit-state exploration of a model: mixed-radix state keys and a breadth-first search, in numpy.
+
+One implementation for the backends that explore the state graph: ``explicit`` (the search
+itself, with parents for the counterexample) and ``bmc`` (the reachability diameter behind its
+completeness threshold). Only the reference evaluator of ``core.model`` is used, so what is
+explored is the IR's own semantics.
+
+A state is a key ``sum((s_v - lo_v) * stride_v)`` over the state variables in declaration
+order (the last one varies fastest); keys order states the way the explicit backend's
+deterministic tie-breaking promises.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any, Optional
+
+import numpy as np
+
+from .model import Expr, Model, evaluate, reads
+
+# state spaces up to this size keep a visited bitmap; larger ones a set of keys
+BITMAP_STATES = 1 << 28
+
+
+def domain_values(t: Any) -> np.ndarray:
+    """Every value of the type ``t`` (bool 0..1, an integer range, enum positions), as int64."""
+    lo, hi = t.span()
+    return np.arange(lo, hi + 1, dtype=np.int64)
+
+
+def combined_size(types: dict[str, Any], names: list[str]) -> int:
+    """How many valuations the variables ``names`` of ``types`` have together (1 for none)."""
+    n = 1
+    for x in names:
+        n *= types[x].size()
+    return n
+
+
+def state_count(model: Model) -> int:
+    """The number of states of ``model`` (a Python int: it may be huge)."""
+    n = 1
+    for t in model.state.values():
+        lo, hi = t.span()  # not the domain: a range may be huge
+        n *= hi - lo + 1
+    return n
+
+
+def next_exprs(model: Model) -> list[Expr]:
+    return [e for opts in model.next.values() for e in opts]
+
+
+def next_inputs(model: Model) -> list[str]:
+    """The inputs the transitions read (through defines), sorted."""
+    return sorted(reads(model, next_exprs(model))[0] & set(model.inputs))
+
+
+def transition_key(model: Model, inputs: list[str]) -> tuple:
+    """Everything the state graph depends on: the state types, the types of ``inputs``, init, next
+    and the defines next reads. Equal keys mean the same reachable states, whatever else differs
+    (the refinement loop changes only the environment between checks)."""
+    defines = reads(model, next_exprs(model))[1]
+    return (tuple(model.state.items()), tuple((n, model.inputs[n]) for n in inputs),
+            tuple(model.init.items()), tuple(model.next.items()),
+            tuple((d, model.defines[d]) for d in sorted(defines)))
+
+
+def initial_values(model: Model) -> list[list[int]]:
+    """Per state variable (in order), the sorted values of its init options; ValueError if one is out of range."""
+    out = []
+    for v, t in model.state.items():
+        lo, hi = t.span()
+        vals = sorted({int(evaluate(o, {}, model)) for o in model.init[v]})
+        if vals[0] < lo or vals[-1] > hi:
+            raise ValueError(f"model {model.name}: initial value of {v} is outside {lo}..{hi}")
+        out.append(vals)
+    return out
+
+
+class InputGrid:
+    """The Cartesian product of the given inputs' domains, as flat columns (``size`` rows)."""
+
+    def __init__(self, model: Model, names: list[str]) -> None:
+        self.names = names
+        if names:
+            mesh = np.meshgrid(*[domain_values(model.inputs[n]) for n in names], indexing="ij")
+            self.cols = {n: m.ravel() for n, m in zip(names, mesh)}
+            self.size = int(mesh[0].size)
+        else:
+            self.cols, self.size = {}, 1
+
+
+class StateSpace:
+    """Mixed-radix keys of the states of ``model``; build it only when :func:`state_count` fits int64."""
+
+    def __init__(self, model: Model) -> None:
+        self.names = list(model.state)
+        spans = [model.state[v].span() for v in self.names]
+        self.total = state_count(model)
+        self.lo = np.array([a for a, _ in spans], dtype=np.int64)
+        self.hi = np.array([b for _, b in spans], dtype=np.int64)
+        self.radix = self.hi - self.lo + 1
+        self.stride = np.ones(len(self.names), dtype=np.int64)
+        for i in range(len(self.names) - 2, -1, -1):
+            self.stride[i] = self.stride[i + 1] * self.radix[i + 1]
+
+    def encode(self, cols: dict[str, np.ndarray], n: int) -> np.ndarray:
+        """The keys of ``n`` states given as one column per state variable."""
+        key = np.zeros(n, dtype=np.int64)
+        for i, v in enumerate(self.names):
+            key += (cols[v] - self.lo[i]) * self.stride[i]
+        return key
+
+    def decode(self, keys: np.ndarray) -> dict[str, np.ndarray]:
+        return {v: (keys // self.stride[i]) % self.radix[i] + self.lo[i] for i, v in enumerate(self.names)}
+
+    def initial_keys(self, model: Model) -> np.ndarray:
+        """The sorted keys of the initial states (every combination of the init options)."""
+        vals = initial_values(model)
+        cols = {v: np.array(c, dtype=np.int64) for v, c in zip(self.names, zip(*itertools.product(*vals)))}
+        return np.unique(self.encode(cols, int(np.prod([len(x) for x in vals]))))
+
+
+def successors(model: Model, space: StateSpace, keys: np.ndarray, grid: InputGrid,
+               drop_escapes: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(successor key, parent key, next-input index) of every transition from ``keys``.
+
+    Every next-option of every variable and every row of ``grid`` (the inputs next reads).
+    A value outside its variable's range is a ValueError, or with ``drop_escapes`` the
+    transition is left out.
+    """
+    env: dict[str, Any] = {v: c[:, None] for v, c in space.decode(keys).items()}
+    env.update({n: c[None, :] for n, c in grid.cols.items()})
+    shape = (keys.size, grid.size)
+    cache: dict[str, Any] = {}
+    per_var = [[np.broadcast_to(evaluate(o, env, model, cache), shape).astype(np.int64).ravel()
+                for o in model.next[v]] for v in space.names]
+    pk = np.broadcast_to(keys[:, None], shape).ravel()
+    ik = np.broadcast_to(np.arange(grid.size)[None, :], shape).ravel()
+    succ, par, inp = [], [], []
+    for combo in itertools.product(*per_var):
+        ok = None
+        for i, (v, c) in enumerate(zip(space.names, combo)):
+            inside = (c >= space.lo[i]) & (c <= space.hi[i])
+            if not inside.all():
+                if not drop_escapes:
+                    raise ValueError(f"model {model.name}: next value of {v} leaves its range")
+                ok = inside if ok is None else ok & inside
+        cols = dict(zip(space.names, combo))
+        p, q = pk, ik
+        if ok is not None:
+            cols = {v: c[ok] for v, c in cols.items()}
+            p, q = pk[ok], ik[ok]
+        succ.append(space.encode(cols, p.size))
+        par.append(p)
+        inp.append(q)
+    return np.concatenate(succ), np.concatenate(par), np.concatenate(inp)
+
+
+class Exploration:
+    """Breadth-first layers of the reachable states, extended on demand.
+
+    ``layers[d]`` holds the sorted keys first reached at depth d; with ``parents``,
+    ``parent[key] = (parent key, next-input index)`` of the first transition that reached it
+    (in successor order, so a counterexample built from it is deterministic).
+    """
+
+    def __init__(self, model: Model, space: StateSpace, grid: InputGrid, *, drop_escapes: bool = False,
+                 parents: bool = True) -> None:
+        self.model, self.space, self.grid = model, space, grid
+        self.drop_escapes = drop_escapes
+        self.use_bitmap = space.total <= BITMAP_STATES
+        self.visited_bits = np.zeros(space.total, dtype=bool) if self.use_bitmap else None
+        self.visited_set: set[int] = set()
+        self.parent: Optional[dict[int, tuple[int, int]]] = {} if parents else None
+        init_keys = space.initial_keys(model)
+        self.layers: list[np.ndarray] = [init_keys]
+        self._mark(init_keys)
+        self.explored = int(init_keys.size)
+        self.complete = False
+
+    @property
+    def depth(self) -> int:
+        """The largest depth explored so far (the reachability diameter once ``complete``)."""
+        return len(self.layers) - 1
+
+    def _mark(self, keys: np.ndarray) -> None:
+        if self.visited_bits is not None:
+            self.visited_bits[keys] = True
+        else:
+            self.visited_set.update(int(k) for k in keys)
+
+    def extend(self) -> bool:
+        """Add the next layer; False when the exploration is complete."""
+        if self.complete:
+            return False
+        succ, par, inp = successors(self.model, self.space, self.layers[-1], self.grid, self.drop_escapes)
+        if self.visited_bits is not None:
+            new = ~self.visited_bits[succ]
+        else:
+            new = np.array([int(k) not in self.visited_set for k in succ], dtype=bool)
+        succ, par, inp = succ[new], par[new], inp[new]
+        succ, first = np.unique(succ, return_index=True)
+        if succ.size == 0:
+            self.complete = True
+            return False
+        self._mark(succ)
+        if self.parent is not None:
+            for k, p, i in zip(succ.tolist(), par[first].tolist(), inp[first].tolist()):
+                self.parent[k] = (p, i)
+        self.explored += int(succ.size)
+        self.layers.append(succ)
+        return True
