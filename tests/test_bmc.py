@@ -304,8 +304,9 @@ def test_the_path_is_reused_across_checks_with_the_same_transitions():
                      next={"x": (Ite(x.lt(30), x + 1, x),)}, invariants={"inv": inv})
 
     runs = [(x.ne(12), 13), ((x + Var("d")).lt(33), None), (x.ne(20), 21), ((x + Var("d")).ne(5), 4)]
+    backend = BmcBackend()  # the path is kept by the backend object, across the checks of a run
     for i, (inv, length) in enumerate(runs):
-        res = BmcBackend().check(build(inv))
+        res = backend.check(build(inv))
         if i:
             assert res.stats["path_reused"]
         if length is None:
@@ -336,8 +337,9 @@ def test_a_reused_path_forgets_the_previous_time_limit():
     x = Var("x")
     m = Model("long", {"x": IntType(0, 60)}, init={"x": (Const(0),)}, next={"x": (Ite(x.lt(60), x + 1, x),)},
               invariants={"not_sixty": x.ne(60)})
-    BmcBackend(threshold=False).check(m, timeout=5)
-    res = BmcBackend(threshold=False).check(m)
+    backend = BmcBackend(threshold=False)
+    backend.check(m, timeout=5)
+    res = backend.check(m)
     assert res.stats["path_reused"] and res.verdict is Verdict.UNSAFE and res.trace.length == 61
 
 

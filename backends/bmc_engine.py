@@ -1,0 +1,422 @@
+"""The bmc engines for one check: BMC base cases, k-induction step cases, the threshold's stop.
+
+Interleaved per depth k = 0, 1, 2, ... (docs/bmc.md, "Engines", for the soundness arguments):
+
+* **BMC (base case).** One incremental solver holds the unrolled path
+  s_0 .. s_k. The bad-state condition is asserted once, on a separate copy
+  (S*, I*) of the state and inputs; the check at depth k assumes a literal
+  ``l_k -> S* = s_k``. The heavy part of the model (tables, the environment)
+  is therefore translated once, not once per step, and the solver keeps what
+  it learned about it. Depths are checked in increasing order, so the first
+  counterexample found is a shortest one.
+* **k-induction (step case)** with the simple-path constraint: a second
+  incremental solver holds an arbitrary path u_0 .. u_k of pairwise distinct
+  in-domain states on which the property holds before u_k, and asks whether
+  it can fail at u_k. UNSAT (with no counterexample of length <= k + 1) proves
+  the invariants.
+* **Completeness threshold.** With the reachability diameter D (the backend
+  computes it by explicit exploration, ``core.explore``), no counterexample at
+  depths 0..D proves the invariants.
+
+The 0-step case is asked on the base solver itself (the bad copy without a link). When a
+threshold is known, later step cases are skipped. The base solver and its path live in a
+:class:`Path` that the backend keeps for the next check with the same transition part (the
+refinement loop changes only the environment): each check's bad copy, links and range
+selectors live in their own push/pop scope on top of it, popped when the check ends.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Optional
+
+from pysmt.exceptions import SolverReturnedUnknownResultError
+
+from voxcegar.core.explore import initial_values
+from voxcegar.core.model import BoolType, Bounds, Model, evaluate
+from voxcegar.core.result import BackendError, CheckResult, ProgressFn, Proof, Trace, Verdict, replay
+
+from .bmc_translate import Translator
+
+
+class _Stop(Exception):
+    """Internal: the time budget ran out."""
+
+
+class Path:
+    """The base solver and its unrolled path s_0..s_k (init, transitions, domains), in ``env``.
+
+    Asserted once and kept by the backend for the next check with the same ``key`` (transition
+    part and solver); each check works in a push/pop scope above it (:class:`Engine`).
+    """
+
+    def __init__(self, key: Any, env: Any, width: int) -> None:
+        self.key = key
+        self.env = env
+        self.width = width
+        self.solver: Any = None
+        self.states: list[dict[str, Any]] = []
+        self.inputs: list[dict[str, Any]] = []
+        self.checks = 0
+
+
+class Engine:
+    """One check: the base solver (kept in ``path`` across checks) and the step solver, and their unrollings."""
+
+    def __init__(self, backend: Any, model: Model, path: Path, bounds: Bounds,
+                 timeout: Optional[float], progress: Optional[ProgressFn]) -> None:
+        self.b = backend
+        self.model = model
+        self.path = path
+        self.env = path.env
+        self.mgr = path.env.formula_manager
+        self.width, self.bounds = path.width, bounds
+        self.tag = path.checks
+        self.progress = progress
+        self.t0 = time.perf_counter()
+        self.deadline = None if timeout is None else self.t0 + timeout
+        self.timeout = timeout
+        self.svars = list(model.state)
+        self.ivars = list(model.inputs)
+        self.stats: dict[str, Any] = {"solver": f"{backend.opts['solver']} {backend.solver_version}",
+                                      "solver_calls": 0, "solver_seconds": 0.0,
+                                      "base_calls": 0, "step_calls": 0, "width": self.width}
+        self.tr = Translator(model, self.mgr, self.width, bounds)
+        self.diameter: Optional[int] = None
+        # base solver: the path s_0..s_k (kept in ``path``), and in a pushed scope this check's
+        # bad copy (S*, I*), its link literals l_k -> S* = s_k and range selectors (``scoped``)
+        self.base: Any = None
+        self.star_s = self.tr.frame(f"bs{self.tag}", self.svars)
+        self.star_i = self.tr.frame(f"bi{self.tag}", self.ivars)
+        self.bad_parts: list[tuple[str, Any]] = []
+        self.links: list[Any] = []
+        self.scoped: list[Any] = []
+        self.pushed = False
+        self.last_range: Optional[tuple[int, int]] = None  # the depths of the last base query
+        # step solver: the simple path u_0..u_k, its inputs, "bad at u_j" flags and terms
+        self.step: Any = None
+        self.us: list[dict[str, Any]] = []
+        self.ui: list[dict[str, Any]] = []
+        self.uflags: list[Any] = []
+        self.ubad: list[Any] = []
+        self.reader: Any = None  # where counterexample values are read from (a model with z3)
+
+    # ------------------------------------------------------------ solver plumbing
+
+    def _solver(self) -> Any:
+        return self.env.factory.Solver(name=self.b.opts["solver"], logic="QF_BV")
+
+    def _solve(self, solver: Any, assumptions: list[Any], kind: str) -> bool:
+        left = None if self.deadline is None else self.deadline - time.perf_counter()
+        if left is not None and left <= 0:
+            raise _Stop()
+        # per-call limits where the solver has one (reset when none: the solver may be reused)
+        ms = None if left is None else max(1, int(left * 1000))
+        if self.b.opts["solver"] == "z3":
+            solver.z3.set("timeout", 4294967295 if ms is None else ms)
+        elif self.b.opts["solver"] == "cvc5":
+            solver.cvc5.setOption("tlimit-per", "0" if ms is None else str(ms))
+        t = time.perf_counter()
+        try:
+            res = solver.solve(assumptions)
+        except SolverReturnedUnknownResultError:
+            if self.deadline is not None and time.perf_counter() >= self.deadline - 0.01:
+                raise _Stop() from None
+            raise BackendError(f"solver {self.b.opts['solver']} returned unknown") from None
+        finally:
+            dt = time.perf_counter() - t
+            self.stats["solver_seconds"] += dt
+            self.stats["solver_calls"] += 1
+            self.stats[f"{kind}_calls"] += 1
+            self.stats[f"{kind}_seconds"] = self.stats.get(f"{kind}_seconds", 0.0) + dt
+        return bool(res)
+
+    # ------------------------------------------------------------ formulas
+
+    def _eq(self, a: Any, b: Any) -> Any:
+        m = self.mgr
+        return m.Iff(a, b) if self.tr.is_bool(a) else m.Equals(a, b)
+
+    def _same(self, f: dict[str, Any], g: dict[str, Any]) -> Any:
+        return self.mgr.And([self._eq(f[v], g[v]) for v in self.svars])
+
+    def _bad(self, s: dict[str, Any], i: dict[str, Any]) -> tuple[Any, list[tuple[str, Any]]]:
+        """(bad, parts): some invariant fails or some next option leaves its range at (s, i)."""
+        m = self.mgr
+        env = {**s, **i}
+        memo: dict[Any, Any] = {}
+        parts = [(n, m.Not(self.tr.as_bool(self.tr.term(e, env, memo))))
+                 for n, e in self.model.invariants.items()]
+        for v in self.svars:
+            for o in self.model.next[v]:
+                if self._may_escape(v, o):
+                    x = self.tr.as_int(self.tr.term(o, env, memo))
+                    parts.append((f"!range:{v}", self.tr.outside(x, *self.model.state[v].span())))
+        return m.Or([p for _, p in parts]), parts
+
+    def _may_escape(self, v: str, o: Any) -> bool:
+        """Can the next option ``o`` of the integer variable ``v`` leave its range (by its bounds)?"""
+        t = self.model.state[v]
+        if isinstance(t, BoolType):
+            return False
+        lo, hi = t.span()
+        blo, bhi = self.bounds(o)
+        return blo < lo or bhi > hi
+
+    def _trans(self, s: dict[str, Any], i: dict[str, Any], s2: dict[str, Any]) -> list[Any]:
+        m = self.mgr
+        env = {**s, **i}
+        memo: dict[Any, Any] = {}
+        out = []
+        escapes = []
+        for v in self.svars:
+            opts = self.model.next[v]
+            target = s2[v]
+            t = self.model.state[v]
+            bool_var = isinstance(t, BoolType)
+            eqs = []
+            for o in opts:
+                x = self.tr.term(o, env, memo)
+                x = self.tr.as_bool(x) if bool_var else self.tr.as_int(x)
+                eqs.append(self._eq(target, x))
+                if self._may_escape(v, o):
+                    escapes.append(self.tr.outside(x, *t.span()))
+            out.append(eqs[0] if len(eqs) == 1 else m.Or(eqs))
+        if not escapes:
+            return out
+        # Totality: from a state where some option leaves its range (a model error the bad
+        # condition reports) the path stutters instead of ending, so a path formula of any
+        # length stays satisfiable and a range query over depths lo..hi cannot be vacuous.
+        # Stuttering adds no new states, so the reachable states and their depths are unchanged.
+        esc = m.Or(escapes)
+        return [m.Implies(esc, self._same(s2, s)), m.Implies(m.Not(esc), m.And(out))]
+
+    def _init(self, s: dict[str, Any]) -> list[Any]:
+        m = self.mgr
+        out = []
+        for v in self.svars:
+            bool_var = isinstance(self.model.state[v], BoolType)
+            eqs = []
+            for o in self.model.init[v]:
+                val = int(evaluate(o, {}, self.model))
+                eqs.append(s[v] if (bool_var and val) else m.Not(s[v]) if bool_var
+                           else m.Equals(s[v], self.tr.c(val)))
+            out.append(eqs[0] if len(eqs) == 1 else m.Or(eqs))
+        return out
+
+    # ------------------------------------------------------------ main loop
+
+    def run(self) -> CheckResult:
+        model = self.model
+        te = time.perf_counter()
+        initial_values(model)  # ValueError if an initial value is out of range
+        if self.b.opts["threshold"]:
+            td = time.perf_counter()
+            self.diameter = self.b.diameter(model, self.deadline)
+            self.stats["threshold_seconds"] = time.perf_counter() - td
+            self.stats["threshold"] = self.diameter
+
+        path = self.path
+        self.stats["path_reused"] = path.solver is not None
+        self.stats["path_steps_reused"] = max(0, len(path.states) - 1)
+        if path.solver is None:
+            path.solver = self._solver()
+            path.states.append(self.tr.frame("s0", self.svars))
+            for f in self._init(path.states[0]) + self.tr.domain(path.states[0]):
+                path.solver.add_assertion(f)
+        self.base = path.solver
+        bad, self.bad_parts = self._bad(self.star_s, self.star_i)
+        self.base.push()
+        self.pushed = True
+        for f in self.tr.domain(self.star_s) + self.tr.domain(self.star_i) + [bad]:
+            self._scoped(f)
+        self.stats["encode_seconds"] = time.perf_counter() - te
+        try:
+            return self._loop(self.diameter)
+        finally:
+            if self.pushed:
+                self.base.pop()  # drop this check's copy; the path stays for the next check
+
+    def _scoped(self, f: Any) -> None:
+        self.base.add_assertion(f)
+        self.scoped.append(f)
+
+    def _loop(self, diameter: Optional[int]) -> CheckResult:
+        max_depth = self.b.opts["max_depth"]
+        doubling = self.b.opts["search"] == "doubling"
+        checked = -1      # no counterexample of depth <= checked
+        next_step = 0     # next k for the induction step case
+        try:
+            while True:
+                hi = checked + 1
+                if doubling and checked >= 0:
+                    hi = 2 * checked + 2
+                hi = min(hi, max_depth)
+                if diameter is not None:
+                    hi = min(hi, diameter)
+                hi = max(hi, checked + 1)
+                self._unroll(hi)
+                if self._base_range(checked + 1, hi):
+                    lo = checked + 1
+                    while lo < hi:  # shortest: the least depth in lo..hi with a counterexample
+                        mid = (lo + hi) // 2
+                        if self._base_range(lo, mid):
+                            hi = mid
+                        else:
+                            lo = mid + 1
+                            self.stats["depth"] = mid
+                    if self.last_range != (hi, hi):
+                        if not self._base_range(hi, hi):
+                            raise BackendError("bmc: solver answers are inconsistent")
+                    return self._counterexample(hi)
+                checked = hi
+                self.stats["depth"] = checked
+                if self.progress is not None:
+                    self.progress({"depth": checked, "solver_calls": self.stats["solver_calls"],
+                                   "seconds": time.perf_counter() - self.t0})
+                if diameter is not None and checked >= diameter:
+                    return self._safe(Proof.THRESHOLD, diameter)
+                # ---- step cases for k <= checked (k-induction with simple paths)
+                while self.b.opts["induction"] and next_step <= checked and self._step_due(next_step, diameter):
+                    if self._step_closes(next_step):
+                        return self._safe(Proof.K_INDUCTION, next_step)
+                    next_step += 1
+                if checked >= max_depth:
+                    return self._unknown(f"depth limit {max_depth} reached with no counterexample "
+                                         f"and no proof (checked depths 0..{checked})", checked)
+                if self.deadline is not None and time.perf_counter() > self.deadline:
+                    raise _Stop()
+        except _Stop:
+            d = self.stats.get("depth", -1)
+            return self._unknown(f"timeout after {self.timeout:g} s with no counterexample up to depth "
+                                 f"{d} and no proof", d)
+
+    def _unroll(self, depth: int) -> None:
+        """Extend the base path to s_0..s_depth (with a link literal per state)."""
+        m = self.mgr
+        if len(self.path.states) <= depth:
+            # the path lives below this check's scope: pop, extend (in chunks, for the next
+            # checks too), push and restore the scope
+            cap = self.diameter if self.diameter is not None else self.b.opts["max_depth"]
+            target = max(depth, min(cap, len(self.path.states) - 1 + 32))
+            self.base.pop()
+            self.pushed = False
+            while len(self.path.states) <= target:
+                k = len(self.path.states) - 1
+                i_k = self.tr.frame(f"i{k}", self.ivars)
+                s_n = self.tr.frame(f"s{k + 1}", self.svars)
+                for f in self._trans(self.path.states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
+                    self.base.add_assertion(f)
+                self.path.inputs.append(i_k)
+                self.path.states.append(s_n)
+            self.base.push()
+            self.pushed = True
+            for f in self.scoped:
+                self.base.add_assertion(f)
+        while len(self.links) <= depth:
+            k = len(self.links)
+            link = m.FreshSymbol(template=f"link{self.tag}_{k}_%d")
+            self._scoped(m.Implies(link, self._same(self.star_s, self.path.states[k])))
+            self.links.append(link)
+
+    def _base_range(self, lo: int, hi: int) -> bool:
+        """Is there a counterexample whose last step is at a depth in lo..hi?"""
+        m = self.mgr
+        self.last_range = (lo, hi)
+        if lo == hi:
+            return self._solve(self.base, [self.links[lo]], "base")
+        sel = m.FreshSymbol(template=f"range{self.tag}_{lo}_{hi}_%d")
+        self._scoped(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
+        return self._solve(self.base, [sel], "base")
+
+    def _step_due(self, k: int, diameter: Optional[int]) -> bool:
+        """Interleave: k = 0 always; later step cases while they cost at most a share of the base case."""
+        if k == 0:
+            return True
+        if diameter is not None:  # the threshold closes anyway: k > 0 would only cost time
+            return False
+        spent = self.stats.get("step_seconds", 0.0) + self.stats.get("step_encode_seconds", 0.0)
+        return k < 3 or spent <= self.stats.get("base_seconds", 0.0)
+
+    def _step_closes(self, k: int) -> bool:
+        """The step case at k is UNSAT: no simple path of k + 1 states, good before the last, bad at it."""
+        if k == 0:
+            # D(u) & Bad(u, i): exactly the base solver's bad copy without a link (its path
+            # part is satisfiable: every state before a counterexample has a successor)
+            return not self._solve(self.base, [], "step")
+        if self.step is None:
+            self.step = self._solver()
+        while len(self.us) <= k:
+            self._extend_step()
+        return not self._solve(self.step, [self.uflags[k]], "step")
+
+    def _extend_step(self) -> None:
+        """Add u_j (j = len(us)): transition from u_{j-1}, property at u_{j-1}, distinct from all."""
+        t = time.perf_counter()
+        m = self.mgr
+        us, ui = self.us, self.ui
+        j = len(us)
+        u = self.tr.frame(f"u{j}", self.svars)
+        i = self.tr.frame(f"ui{j}", self.ivars)
+        fs = self.tr.domain(u) + self.tr.domain(i)
+        if j > 0:
+            fs += self._trans(us[j - 1], ui[j - 1], u)
+            fs += [m.Not(self._same(u, prev)) for prev in us]
+            fs.append(m.Not(self.ubad[j - 1]))  # the property holds at u_{j-1} (under its own input)
+        bad = self._bad(u, i)[0]
+        flag = m.FreshSymbol(template=f"stepbad{j}_%d")
+        fs.append(m.Implies(flag, bad))
+        for f in fs:
+            self.step.add_assertion(f)
+        us.append(u)
+        ui.append(i)
+        self.ubad.append(bad)
+        self.uflags.append(flag)
+        self.stats["step_encode_seconds"] = self.stats.get("step_encode_seconds", 0.0) + time.perf_counter() - t
+
+    # ------------------------------------------------------------ results
+
+    def _value(self, sym: Any) -> int:
+        """The value of ``sym`` in the last model: booleans as 0/1, bit-vectors as signed."""
+        v = self.reader.get_value(sym)
+        if v.is_bool_constant():
+            return int(bool(v.constant_value()))
+        x = int(v.constant_value())
+        w = self.tr.width
+        return x - (1 << w) if x >= (1 << (w - 1)) else x
+
+    def _counterexample(self, k: int) -> CheckResult:
+        solver, states, inputs, star_i = self.base, self.path.states, self.path.inputs, self.star_i
+        # z3's per-value get_value rebuilds the model each time: read from one model instead
+        self.reader = solver.get_model() if self.b.opts["solver"] == "z3" else solver
+        steps = []
+        for t in range(k + 1):
+            row = {v: self._value(states[t][v]) for v in self.svars}
+            src = inputs[t] if t < k else star_i
+            row.update({n: self._value(src[n]) for n in self.ivars})
+            steps.append(row)
+        violated = [n for n, p in self.bad_parts if self._value(p)]
+        inv = next((n for n in violated if not n.startswith("!range:")), None)
+        if inv is None:
+            var = violated[0].split(":", 1)[1]
+            raise ValueError(f"model {self.model.name}: next value of {var} leaves its range "
+                             f"(at step {k})")
+        trace = Trace(steps, inv)
+        cut = replay(self.model, trace)
+        if cut.length != trace.length:
+            raise BackendError(f"bmc: counterexample of length {trace.length} already violates "
+                               f"{inv} at step {cut.length - 1} (not shortest: a translation bug)")
+        self.stats["depth"] = k
+        return CheckResult(Verdict.UNSAFE, "bmc", trace=trace, seconds=time.perf_counter() - self.t0,
+                           stats=dict(self.stats))
+
+    def _safe(self, proof: Proof, k: int) -> CheckResult:
+        self.stats["k"] = k
+        self.stats["depth"] = k
+        return CheckResult(Verdict.SAFE, "bmc", proof=proof, seconds=time.perf_counter() - self.t0,
+                           stats=dict(self.stats))
+
+    def _unknown(self, reason: str, depth: int) -> CheckResult:
+        self.stats["depth"] = depth
+        return CheckResult(Verdict.UNKNOWN, "bmc", reason=reason, seconds=time.perf_counter() - self.t0,
+                           stats=dict(self.stats))
