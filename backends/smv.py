@@ -118,9 +118,6 @@ class _SmvBackend(Backend):
         """The proof a ``true`` answer gives, or None when it gives none (bounded engines)."""
         raise NotImplementedError
 
-    def shortest(self) -> bool:
-        return "shortest" in self.capabilities
-
     def check(self, model: Model, *, timeout: Optional[float] = None,
               progress: Optional[ProgressFn] = None) -> CheckResult:
         t0 = time.perf_counter()

@@ -40,8 +40,9 @@ import sys
 from dataclasses import dataclass, field
 from typing import Optional
 
-from voxcegar.core.model import (kind_of, ARITH_OPS, And, Binary, BoolType, Case, Const, EnumType,
-                                 Expr, Ite, IntType, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate)
+from voxcegar.core.model import (kind_of, ARITH_OPS, And, Binary, BoolType, Case, Const,
+                                 Expr, Ite, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate,
+                                 lookup_runs)
 
 from .smv_fit import LIMIT, fit_model
 
@@ -218,26 +219,11 @@ class _Emitter:
         idx = self.as_(e.index, INT)
         if not isinstance(e.index, Var):
             idx = self.helper(idx)
-        lo, hi = self.bounds(e.index)
-        n = len(e.table)
-        # runs (last index, value) covering lo..hi in order
-        runs: list[list[int]] = []
-
-        def add(end: int, value: int) -> None:
-            if runs and runs[-1][1] == value:
-                runs[-1][0] = end
-            else:
-                runs.append([end, value])
-
-        if lo < 0:
-            add(min(hi, -1), e.default)
-        for i in range(max(lo, 0), min(hi, n - 1) + 1):
-            add(i, e.table[i])
-        if hi >= n:
-            add(hi, e.default)
+        # runs (last index, value) covering the index's interval in order
+        runs = [(last, value) for _, last, value in lookup_runs(e, *self.bounds(e.index))]
         if not runs:  # cannot happen for a non-empty interval; keep the text total anyway
             return _int_lit(e.default)
-        text = self.lookup_tree(idx, [(a, b) for a, b in runs])
+        text = self.lookup_tree(idx, runs)
         if len(runs) > 1:
             text = self.helper(text)
         self.memo[id(e)] = (e, text)
@@ -270,14 +256,6 @@ def _type_text(t: object, state: bool = False) -> str:
     if state and lo == hi:
         lo, hi = (lo, hi + 1) if hi < LIMIT else (lo - 1, hi)
     return f"{lo}..{hi}"
-
-
-def _range(t: object) -> Optional[tuple[int, int]]:
-    if isinstance(t, IntType):
-        return t.lo, t.hi
-    if isinstance(t, EnumType):
-        return 0, len(t.values) - 1
-    return None
 
 
 def emit(model: Model) -> Emitted:
@@ -316,7 +294,7 @@ def emit(model: Model) -> Emitted:
             vals.append(("TRUE" if bool(x) else "FALSE") if want == BOOL else _int_lit(int(x)))
         vals = list(dict.fromkeys(vals))
         assigns.append(f"  init(v_{v}) := {vals[0] if len(vals) == 1 else '{' + ', '.join(vals) + '}'};\n")
-        rng = _range(t)
+        rng = None if isinstance(t, BoolType) else t.span()  # type: ignore[attr-defined]
         opts = []
         for k, o in enumerate(model.next[v]):
             text = em.as_(o, want)
