@@ -20,13 +20,16 @@ import zipfile
 from pathlib import Path
 from typing import Callable, Optional
 
+from voxcegar.core import errors
+from voxcegar.core.hookspecs import hookimpl
+
 PYNUSMV = "pynusmv==1.0rc8"
 TARBALL = "NuSMV-2.5.4.tar.gz"
 CFLAGS = "-O2 -fcommon -std=gnu89 -w"
 TOOLS = ("gcc", "make", "bison", "flex")
 
 
-class InstallError(RuntimeError):
+class InstallError(errors.InstallError):
     """Installing NuSMV failed; the message says why and what to do."""
 
 
@@ -172,3 +175,21 @@ if __name__ == "__main__":  # pragma: no cover - manual use
     except InstallError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(1)
+
+
+def _add_arguments(parser) -> None:
+    parser.add_argument("what", choices=["nusmv"], help="what to install")
+    parser.add_argument("--force", action="store_true", help="rebuild even when installed")
+
+
+def _run(args) -> int:
+    path = install_nusmv(force=args.force, progress=lambda m: print(m, file=sys.stderr))
+    print(path)
+    return 0
+
+
+@hookimpl
+def register_commands(register):
+    """`voxcegar install nusmv`: the SMV plugin's own command (core imports no backend)."""
+    from voxcegar.core.command import Command
+    register(Command("install", "build and install a checker binary", _add_arguments, _run))

@@ -33,6 +33,7 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="voxcegar", description="Prove a robot motion collision-free against a voxel "
                 "environment, or show the first collision, by model checking with selective refinement.")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    p.add_argument("--version", action="version", version=f"voxcegar {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     v = sub.add_parser("verify", help="verify a scenario")
@@ -86,17 +87,34 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--paper-mode", action="store_true", help="as verify --paper-mode, in every cell")
     sw.add_argument("--quiet", "-q", action="store_true", help="no line per finished cell")
 
-    ins = sub.add_parser("install", help="build and install a checker binary")
-    ins.add_argument("what", choices=["nusmv"], help="what to install")
-    ins.add_argument("--force", action="store_true", help="rebuild even when installed")
+    # commands that plugins add (the SMV plugin adds `install`): core imports no backend
+    from . import plugins
+    for name, cmd in sorted(plugins.commands().items()):
+        c = sub.add_parser(name, help=cmd.help)
+        cmd.add_arguments(c)
+        c.set_defaults(_run=cmd.run)
     return p
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    args = _parser().parse_args(argv)
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
     try:
-        return {"verify": _verify_all, "info": _info, "plugins": _plugins, "install": _install,
-                "sweep": _sweep}[args.command](args)
+        return version("voxcegar")
+    except PackageNotFoundError:  # running from a checkout that is not installed
+        return "unknown (not installed)"
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    try:
+        parser = _parser()
+    except Exception as exc:  # a broken plugin must not give a traceback either
+        code, msg = _classify(exc)
+        print(f"voxcegar: {msg}", file=sys.stderr)
+        return code
+    args = parser.parse_args(argv)
+    try:
+        builtin = {"verify": _verify_all, "info": _info, "plugins": _plugins, "sweep": _sweep}
+        return builtin[args.command](args) if args.command in builtin else args._run(args)
     except KeyboardInterrupt:
         print("voxcegar: interrupted", file=sys.stderr)
         return EXIT_UNKNOWN
@@ -109,28 +127,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _classify(exc: Exception) -> tuple[int, str]:
-    from .grid import GridError
-    from .plugins import PluginError
-    from .scenario import ScenarioError
-
-    from .motion import MotionError
-
-    if isinstance(exc, (ScenarioError, GridError, MotionError)):
-        return EXIT_INPUT, str(exc)
-    if isinstance(exc, PluginError):
-        return EXIT_PLUGIN, str(exc)
-    if isinstance(exc, _InputError):
-        return EXIT_INPUT, str(exc)
-    from .geometry import StencilError
-    if isinstance(exc, StencilError):
-        return EXIT_INPUT, str(exc)
-    if type(exc).__name__ == "InstallError":
-        return EXIT_INSTALL, str(exc)
+    """Exit code and one line, by the error's class (core/errors.py); anything else is a bug."""
+    from .errors import EXIT_CODES
+    for cls, code in EXIT_CODES:
+        if isinstance(exc, cls):
+            return code, str(exc)
     return EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)"
 
 
-class _InputError(ValueError):
-    pass
+from .errors import InputError as _InputError  # noqa: E402  (bad arguments: exit 3)
 
 
 def _console(quiet: bool, stderr: bool = False) -> Any:
@@ -580,13 +585,6 @@ def _sweep(args: argparse.Namespace) -> int:
     console.print(f"wrote {csv_path}")
     png_path = sweep.write_heatmap(rows, out / f"{stem}.png", f"{scenario.name} ({Path(args.scenario).name})")
     console.print(f"wrote {png_path}")
-    return 0
-
-
-def _install(args: argparse.Namespace) -> int:
-    from voxcegar.backends.nusmv_install import install_nusmv
-    path = install_nusmv(force=args.force, progress=lambda m: print(m, file=sys.stderr))
-    print(path)
     return 0
 
 

@@ -29,6 +29,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .errors import InputError
+
 SUBCELLS = 8  # Q
 #: relative slack of the exact rows, on the inclusive side (float rounding of the centre)
 EXACT_SLACK = 1e-9
@@ -38,7 +40,7 @@ MAX_PROBES = 2**21
 Spheres = Sequence[tuple[Sequence[float], float]]
 
 
-class StencilError(ValueError):
+class StencilError(InputError):
     """The probe geometry cannot be built within the limits (the sphere spans too many voxels)."""
 
 

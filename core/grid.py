@@ -14,8 +14,10 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import InputError
 
-class GridError(ValueError):
+
+class GridError(InputError):
     """A grid or grid file is malformed or cannot be used as asked."""
 
 

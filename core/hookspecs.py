@@ -24,3 +24,8 @@ def register_encodings(register):
 @hookspec
 def register_sources(register):
     """Offer environment sources (TOML keys, validation, loader, info): call ``register(SourceClass)`` for each."""
+
+
+@hookspec
+def register_commands(register):
+    """Offer command-line sub-commands: call ``register(voxcegar.core.command.Command(...))`` for each."""

@@ -11,12 +11,14 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from .errors import InputError
+
 
 #: more poses than this is almost surely a mistaken step (and would exhaust memory)
 MAX_POSES = 200_000
 
 
-class MotionError(ValueError):
+class MotionError(InputError):
     """The motion cannot be sampled as asked (for example, far too many poses)."""
 
 

@@ -23,19 +23,20 @@ from typing import Any, Optional
 
 import pluggy
 
-from . import hookspecs
+from . import errors, hookspecs
 
 DEFAULT_PLUGINS = (
     "voxcegar.backends.explicit",
     "voxcegar.backends.smv",
     "voxcegar.backends.bmc",
+    "voxcegar.backends.nusmv_install",
     "voxcegar.plugins.refiners",
     "voxcegar.core.encode",
     "voxcegar.core.sources.builtin",
 )
 GROUP = "voxcegar"
 KINDS = {"register_backends": "backend", "register_refiners": "strategy", "register_encodings": "encoding",
-         "register_sources": "source"}
+         "register_sources": "source", "register_commands": "command"}
 
 pm = pluggy.PluginManager("voxcegar")
 pm.add_hookspecs(hookspecs)
@@ -45,8 +46,7 @@ _entry_points: list[str] = []             # plugin names this module loaded from
 _origins: dict[Any, tuple[str, str, str]] = {}  # class -> (kind, name, plugin name), filled by _collect
 
 
-class PluginError(ValueError):
-    """A plugin is missing, clashes with another, or cannot be used."""
+PluginError = errors.PluginError  # a plugin is missing, clashes with another, cannot be used or failed
 
 
 def load_plugins() -> None:
@@ -60,10 +60,8 @@ def load_plugins() -> None:
     for name in DEFAULT_PLUGINS:
         try:
             mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:  # not written yet in this checkout
-                continue
-            raise
+        except ImportError as exc:  # a built-in must import: a packaging bug, not a choice
+            raise PluginError(f"built-in plugin {name} cannot be imported: {type(exc).__name__}: {exc}") from exc
         if not pm.is_registered(mod):
             pm.register(mod, name)
     allow = os.environ.get("VOXCEGAR_PLUGINS")
@@ -232,6 +230,11 @@ def failure(obj: Any, during: str, exc: BaseException) -> PluginError:
     ``strategy 'whole-trace' from voxcegar-whole-trace 0.1.0 failed in plan(): ZeroDivisionError: ...``.
     """
     return PluginError(f"{origin(obj)} failed in {during}(): {type(exc).__name__}: {exc}")
+
+
+def commands() -> dict[str, Any]:
+    """name -> Command (core/command.py) that plugins add to the command line."""
+    return _collect("register_commands")
 
 
 def backends() -> dict[str, Any]:

@@ -15,6 +15,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from . import errors
 from .model import Model, evaluate
 
 
@@ -68,8 +69,7 @@ class CheckResult:
 ProgressFn = Callable[[dict[str, Any]], None]
 
 
-class BackendError(RuntimeError):
-    """The checker failed (crash, bad exit, unparsable output); never a verdict."""
+BackendError = errors.BackendError  # the checker failed (crash, bad exit, unparsable output); never a verdict
 
 
 class TraceError(BackendError):

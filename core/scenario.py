@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
+
 # A successor must start where its predecessor ends, to this tolerance (metres).
 CONTINUITY_TOL = 1e-6
 # Lengths and coordinates beyond this (metres) are refused: a robot cell is not 1000 km wide, and
@@ -58,7 +60,7 @@ def _one_line(s: str) -> str:
     return s.replace("\r", "\\r").replace("\n", "\\n")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario file (or a command-line override) is invalid.
 
     file: how the source was named (the path as given, or "command line");

@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Optional
 
+from .errors import VoxcegarError
 from .figure import PLAIN, display_name  # names as data in matplotlib: no mathtext, no TeX, one line
 
 COLUMNS = ["scenario", "backend", "refine", "encoding", "base", "max", "status", "verdict", "seconds", "checks",
@@ -45,7 +46,7 @@ CAPTION = "time (checker runs) verdict: U unsafe, S safe, ? unknown"
 DEFAULT_GRACE = 30.0  # seconds a cell's process may take beyond its loop time limit (start-up, loading, a late backend)
 
 
-class SweepError(ValueError):
+class SweepError(VoxcegarError, ValueError):
     """A sweep cannot start: a bad option value (``kind="input"``) or a missing extra or scheduler (``"plugin"``)."""
 
     def __init__(self, message: str, kind: str = "input") -> None:

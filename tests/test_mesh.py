@@ -308,7 +308,7 @@ def test_mesh_environment_parses_with_defaults(tmp_path):
     ('mesh = "nope.stl"\nresolution = 64', "environment.mesh", "'nope.stl'", "file not found"),
     ('mesh = ""\nresolution = 64', "environment.mesh", "''", "non-empty"),
     ('mesh = "cell.stl"\nbinvox = "cell.stl"\nresolution = 64', "environment", None, "two environments"),
-    ('binvox = "cell.stl"\nunits = "mm"', "environment.units", "'mm'", "unknown key for a binvox environment"),
+    ('binvox = "cell.stl"\nunits = "ft"', "environment.units", "'ft'", "unknown unit"),
 ])
 def test_mesh_keys_are_strict(tmp_path, env, key, value, match):
     p = write_scenario(tmp_path, env)
