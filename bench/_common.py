@@ -2,13 +2,63 @@
 
 from __future__ import annotations
 
+import csv
+import io
+from pathlib import Path
+from typing import Callable, Iterable, Optional
 
-def table(rows: list[dict], title: str, cols: list[str]) -> str:
-    """A plain-text table of ``rows`` (dicts) in the columns ``cols``."""
-    widths = [max(len(c), *(len(str(r.get(c, ""))) for r in rows)) for c in cols]
-    out = [title, " | ".join(c.ljust(w) for c, w in zip(cols, widths)), "-+-".join("-" * w for w in widths)]
-    out += [" | ".join(str(r.get(c, "")).ljust(w) for c, w in zip(cols, widths)) for r in rows]
-    return "\n".join(out)
+from rich.console import Console
+from rich.table import Table
+
+
+def table(rows: list[dict], title: str, cols: list[str], headers: Optional[list[str]] = None) -> str:
+    """``rows`` (dicts) as a text table of the columns ``cols`` (headed by ``headers``, default the keys)."""
+    t = Table(title=title, title_justify="left")
+    for h in headers or cols:
+        t.add_column(h, justify="right", no_wrap=True)
+    for r in rows:
+        t.add_row(*(str(r.get(c, "")) for c in cols))
+    out = io.StringIO()
+    Console(file=out, width=400, color_system=None, force_terminal=False).print(t)
+    return "\n".join(line.rstrip() for line in out.getvalue().splitlines())
+
+
+def line(row: dict, cols: list[str], headers: list[str]) -> str:
+    """One row as a progress line: ``header value`` pairs, empty values left out."""
+    return "  ".join(f"{h} {row[c]}" for c, h in zip(cols, headers) if row.get(c, "") != "")
+
+
+# (series' fixed columns, e.g. table and scenario, its runs [(base, max), ...] in growing order)
+Series = tuple[dict, list[tuple[int, int]]]
+
+
+def run_series(series: Iterable[Series], one: Callable[[dict, int, int], dict],
+               stop: Callable[[dict], Optional[str]], out_path: Path, fields: list[str],
+               cols: list[str], headers: list[str], title: str) -> list[dict]:
+    """Run every point of every series, write each row to CSV ``out_path`` as it comes, print it as
+    a line, then the whole table. ``one(head, base, max)`` gives a run's columns; when ``stop(row)``
+    gives a reason, the rest of that series is skipped with it (they only grow)."""
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = []
+    with open(out_path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for head, points in series:
+            why = None
+            for base, mx in points:
+                row = {**head, "base": base, "max": mx}
+                if why:
+                    row.update({"verdict": "skipped", "note": why})
+                else:
+                    row.update(one(head, base, mx))
+                    why = stop(row)
+                rows.append(row)
+                w.writerow(row)
+                fh.flush()
+                print(line(row, cols + ["note"], headers + ["note"]), flush=True)
+    print(f"\nCSV: {out_path}")
+    print(table(rows, title, cols, headers))
+    return rows
 
 
 def paper_series(tables: list[str], quick: bool, extra: tuple[tuple[str, str], ...],

@@ -18,13 +18,12 @@ then skipped. Prints a table and writes CSV to bench/results/.
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime as _dt
 import sys
 import time
 from pathlib import Path
 
-from _common import paper_series  # bench/ is on sys.path when run as a script
+from _common import paper_series, run_series  # bench/ is on sys.path when run as a script
 from voxcegar.core import plugins
 from voxcegar.core.loop import run, load_problem
 
@@ -93,49 +92,23 @@ def main(argv: list[str] | None = None) -> int:
     opts["solver"] = args.solver
     ok, detail = plugins.get_backend("bmc").availability()
     print(f"bmc: {detail}; options {opts}", file=sys.stderr)
-    RESULTS.mkdir(parents=True, exist_ok=True)
     out_path = args.out or RESULTS / f"bmc-{_dt.datetime.now():%Y%m%d-%H%M%S}.csv"
-    rows = []
     cache: dict = {}
-    with open(out_path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        w.writeheader()
-        for table, scen, points in series(args.tables.split(","), args.quick):
-            stop = None
-            for base, mx in points:
-                row = {"table": table, "scenario": scen, "solver": args.solver, "base": base, "max": mx}
-                if stop:
-                    row.update({"verdict": "skipped", "note": stop})
-                else:
-                    row.update(one(EXAMPLES / scen, base, mx, args.timeout, opts, not args.no_reference, cache))
-                    if row["verdict"] == "unknown" and table == "I":
-                        stop = f"after Max {mx} ended unknown"
-                rows.append(row)
-                w.writerow(row)
-                fh.flush()
-                print(_line(row), flush=True)
-    print(f"\nCSV: {out_path}")
-    print(_table(rows))
+    runs = [({"table": t, "scenario": scen, "solver": args.solver}, points)
+            for t, scen, points in series(args.tables.split(","), args.quick)]
+    run_series(runs, lambda head, base, mx: one(EXAMPLES / head["scenario"], base, mx, args.timeout, opts,
+                                                not args.no_reference, cache),
+               # only the direct series grows monotonically with the step
+               lambda row: f"after Max {row['max']} ended unknown" if row["verdict"] == "unknown"
+               and row["table"] == "I" else None,
+               out_path, FIELDS, COLS, HEADERS, f"bmc ({args.solver}), pick and place")
     return 0
 
 
-def _line(r: dict) -> str:
-    return (f"{r['table']:>5} {r['scenario']:<15} base {r['base']:>3} max {r['max']:>3}: "
-            f"{r.get('verdict', '')} {r.get('proof', '')} k={r.get('k', '')} len {r.get('length', '')} "
-            f"(explicit {r.get('explicit_length', '')}) checks {r.get('checks', '')} "
-            f"wall {r.get('wall_s', '')} s solver {r.get('solver_s', '')} s / {r.get('solver_calls', '')} calls "
-            f"{r.get('note', '')}")
-
-
-def _table(rows: list[dict]) -> str:
-    cols = ["table", "scenario", "base", "max", "verdict", "proof", "k", "length", "explicit_length", "checks",
-            "refinements", "wall_s", "solver_s", "solver_calls", "depth_max", "explicit_wall_s"]
-    head = ["tbl", "scenario", "base", "max", "verdict", "proof", "k", "len", "expl len", "checks", "refs",
-            "wall s", "solver s", "calls", "depth", "expl s"]
-    data = [[str(r.get(c, "")) for c in cols] for r in rows]
-    widths = [max(len(h), *(len(d[i]) for d in data)) if data else len(h) for i, h in enumerate(head)]
-    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
-    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*d) for d in data])
+COLS = ["table", "scenario", "base", "max", "verdict", "proof", "k", "length", "explicit_length", "checks",
+        "refinements", "wall_s", "solver_s", "solver_calls", "depth_max", "explicit_wall_s"]
+HEADERS = ["tbl", "scenario", "base", "max", "verdict", "proof", "k", "len", "expl len", "checks", "refs",
+           "wall s", "solver s", "calls", "depth", "expl s"]
 
 
 if __name__ == "__main__":

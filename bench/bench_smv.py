@@ -20,14 +20,13 @@ grow). Prints a table and writes CSV to bench/results/.
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime as _dt
 import statistics
 import sys
 import time
 from pathlib import Path
 
-from _common import paper_series  # bench/ is on sys.path when run as a script
+from _common import paper_series, run_series  # bench/ is on sys.path when run as a script
 from voxcegar.core import plugins
 from voxcegar.core.loop import run, load_problem
 
@@ -84,51 +83,24 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     ok, detail = plugins.get_backend("nusmv").availability()
     print(f"nusmv: {detail}", file=sys.stderr)
-    RESULTS.mkdir(parents=True, exist_ok=True)
     out_path = args.out or RESULTS / f"smv-{_dt.datetime.now():%Y%m%d-%H%M%S}.csv"
-    rows = []
     cache: dict = {}
-    with open(out_path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        w.writeheader()
-        for table, scen, points in series(args.tables.split(","), args.quick):
-            for enc in args.encodings.split(","):
-                stop = None
-                for base, mx in points:
-                    row = {"table": table, "scenario": scen, "encoding": enc, "base": base, "max": mx}
-                    if stop:
-                        row.update({"verdict": "skipped", "note": stop})
-                    else:
-                        row.update(one(EXAMPLES / scen, enc, base, mx, args.timeout, args.memory_mb, cache))
-                        if row["verdict"] == "unknown":
-                            # only the direct series grows monotonically with the step; in a workflow
-                            # series a larger Base means larger first models, so stop there too
-                            stop = f"after Base {base} / Max {mx} ended unknown"
-                    rows.append(row)
-                    w.writerow(row)
-                    fh.flush()
-                    print(_line(row), flush=True)
-    print(f"\nCSV: {out_path}")
-    print(_table(rows))
+    runs = [({"table": t, "scenario": scen, "encoding": enc}, points)
+            for t, scen, points in series(args.tables.split(","), args.quick) for enc in args.encodings.split(",")]
+    run_series(runs, lambda head, base, mx: one(EXAMPLES / head["scenario"], head["encoding"], base, mx,
+                                                args.timeout, args.memory_mb, cache),
+               # only the direct series grows monotonically with the step; in a workflow series a
+               # larger Base means larger first models, so stop there too
+               lambda row: f"after Base {row['base']} / Max {row['max']} ended unknown"
+               if row["verdict"] == "unknown" else None,
+               out_path, FIELDS, COLS, HEADERS, "nusmv, pick and place")
     return 0
 
 
-def _line(r: dict) -> str:
-    return (f"{r['table']:>5} {r['scenario']:<15} {r['encoding']:<6} base {r['base']:>3} max {r['max']:>3}: "
-            f"{r.get('verdict', '')} len {r.get('length', '')} checks {r.get('checks', '')} "
-            f"wall {r.get('wall_s', '')} s  chk/it {r.get('checker_s_mean', '')} s  "
-            f"text {r.get('model_bytes_max', '')} B  peak {r.get('peak_mb', '')} MB  {r.get('note', '')}")
-
-
-def _table(rows: list[dict]) -> str:
-    cols = ["table", "scenario", "encoding", "base", "max", "verdict", "length", "checks", "wall_s",
-            "checker_s_mean", "model_bytes_max", "leaves", "peak_mb"]
-    head = ["tbl", "scenario", "enc", "base", "max", "verdict", "len", "checks", "wall s", "chk s/it",
-            "text B", "leaves", "peak MB"]
-    data = [[str(r.get(c, "")) for c in cols] for r in rows]
-    widths = [max(len(h), *(len(d[i]) for d in data)) if data else len(h) for i, h in enumerate(head)]
-    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
-    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*d) for d in data])
+COLS = ["table", "scenario", "encoding", "base", "max", "verdict", "length", "checks", "wall_s",
+        "checker_s_mean", "model_bytes_max", "leaves", "peak_mb"]
+HEADERS = ["tbl", "scenario", "enc", "base", "max", "verdict", "len", "checks", "wall s", "chk s/it",
+           "text B", "leaves", "peak MB"]
 
 
 if __name__ == "__main__":
