@@ -175,10 +175,8 @@ class Abstraction:
 
 
 class Snapshot:
-    """A past partition of an abstraction; its Max-res export is computed only when asked for.
-
-    Unpacks as ``(refinements, values, leaf_res)`` like the arrays of :meth:`Abstraction.export`.
-    """
+    """A past partition of an abstraction (``refinements`` splits in); its Max-res export is computed
+    only when asked for (``export()``: values and leaf resolution per Max voxel)."""
 
     def __init__(self, abstraction: Abstraction, refined: dict[int, np.ndarray], refinements: int) -> None:
         self._a, self._refined, self.refinements = abstraction, refined, refinements
@@ -194,13 +192,3 @@ class Snapshot:
         view.__dict__.update(self._a.__dict__)
         view.refined, view.refinements = self._refined, self.refinements
         return view.export()
-
-    def __iter__(self):
-        values, res = self.export()
-        return iter((self.refinements, values, res))
-
-    def __getitem__(self, i: int):
-        return tuple(self)[i]
-
-    def __len__(self) -> int:
-        return 3

@@ -75,7 +75,7 @@ def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
     vs = grid.voxel_size
     lo = np.asarray(grid.translate, dtype=float)
     levels = [r for r in (1 << i for i in range(m.bit_length())) if r <= m]
-    base = min(int(snaps[0][2].min()), m)
+    base = min(int(snaps[0].export()[1].min()), m)
     levels = [r for r in levels if r >= base]
     cmap = matplotlib.colormaps["plasma_r"].resampled(len(levels))
     norm = colors.BoundaryNorm(np.arange(len(levels) + 1) - 0.5, len(levels))
@@ -88,7 +88,8 @@ def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
         if len(picks) == 2 else ["final"]
     extent = float(grid.scale)
     for k, (si, label) in enumerate(zip(picks, labels)):
-        refinements, values, leaf_res = snaps[si]
+        refinements = snaps[si].refinements
+        values, leaf_res = snaps[si].export()
         it = outcome.iterations[si] if si < len(outcome.iterations) else None
         ax = fig.add_subplot(1, 3, k + 1, projection="3d", computed_zorder=False)
         polys, face_colours = [], []

@@ -188,7 +188,7 @@ class _Fig:
 
 def _snapshot_leaves(snap: Any) -> list[tuple[int, np.ndarray]]:
     from .figure import solid_leaves
-    _, values, leaf_res = snap
+    values, leaf_res = snap.export()
     return solid_leaves(values, leaf_res)
 
 
@@ -256,7 +256,7 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
     # the abstraction, one group of traces per check
     snaps = list(getattr(outcome, "snapshots", []) or [])
     its = report["iterations"]
-    by_ref = {sn.refinements if hasattr(sn, "refinements") else sn[0]: sn for sn in snaps}
+    by_ref = {sn.refinements: sn for sn in snaps}
     done, steps_for = 0, []
     for it in its:
         steps_for.append((it, by_ref.get(done)))

@@ -139,7 +139,7 @@ class Outcome:
     motion_refinements: int = 0
     seconds: float = 0.0
     abstraction: Optional[Abstraction] = None
-    snapshots: list[Snapshot] = field(default_factory=list)  # unpack as (refinements, values, leaf_res)
+    snapshots: list[Snapshot] = field(default_factory=list)  # the abstraction after each refinement
     graph: Optional[PoseGraph] = None      # the behaviour as refined by the loop (poses the report names)
     stencil: Optional[Stencil] = None
 
@@ -153,8 +153,6 @@ def leaf_dict(abstraction: Abstraction, leaf) -> dict[str, Any]:
     return {"resolution": leaf.res, "index": list(leaf.index),
             "box": [[round(v, 6) for v in lo], [round(v, 6) for v in hi]]}
 
-
-_leaf_dict = leaf_dict  # the old private name
 
 
 def _plugin_error(during: str, obj: Any, exc: Exception) -> Exception:

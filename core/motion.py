@@ -129,20 +129,6 @@ class PoseGraph:
         return PoseGraph(self.positions.copy(), self.segment_of.copy(), list(self.segment_names),
                          list(self.successors), self.start)
 
-    def depths(self) -> np.ndarray:
-        """(P,) int: breadth-first distance from the start (-1 where unreachable)."""
-        d = np.full(self.n_poses, -1, dtype=np.int64)
-        d[self.start] = 0
-        frontier = [self.start]
-        while frontier:
-            nxt = []
-            for p in frontier:
-                for s in self.successors[p]:
-                    if d[s] < 0:
-                        d[s] = d[p] + 1
-                        nxt.append(s)
-            frontier = nxt
-        return d
 
 
 def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,

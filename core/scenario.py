@@ -133,12 +133,6 @@ class Scenario:
     #: metres the robot must keep from every SOLID voxel (0: no contact)
     clearance: float = 0.0
 
-    def segment(self, name: str) -> Segment:
-        """The segment called ``name`` (KeyError if none)."""
-        for s in self.segments:
-            if s.name == name:
-                return s
-        raise KeyError(name)
 
 
 def _is_pow2(n: int) -> bool:

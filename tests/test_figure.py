@@ -71,7 +71,7 @@ def test_panels_show_the_refinement(collision_png):
 def test_solid_leaves_of_a_snapshot_are_the_abstractions():
     problem, o = _run(COLLISION, 4, 64)
     a = o.abstraction
-    _, values, leaf_res = o.snapshots[-1]
+    values, leaf_res = o.snapshots[-1].export()
     got = {(r, tuple(map(int, i))) for r, idx in figure.solid_leaves(values, leaf_res) for i in idx}
     want = {(r, tuple(map(int, i))) for r, idx in a.leaves_by_level() for i in idx if a.pyramid[r][tuple(i)]}
     assert got == want

@@ -144,6 +144,8 @@ def test_fuzz_readers(tmp_path, kind):
             continue
         if truncated and kind in ("pcd_binary", "ply"):
             pytest.fail(f"truncated {kind} file at {len(d)} bytes read without an error")
+        if not truncated and kind in ("pcd_binary", "ply"):
+            assert len(cl.points) == n, "a flipped bit that reads must not drop points silently"
         if truncated:
             # text: only a cut just after a newline is undetectable (XYZ holds no count; PCD ascii does)
             assert kind == "xyz" and bytes(d).endswith(b"\n"), (kind, len(d))

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..binvox import read_binvox
-from ..grid import GridError, VoxelGrid, grid_memory_limit, load_npy, next_pow2, read_npy
+from ..grid import VoxelGrid, grid_memory_limit, load_npy, next_pow2, read_npy
 from . import Frame, Place, Source, solid_extent
 from .raster import resample_grid
 

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..grid import GridError, VoxelGrid, check_memory, grid_memory_limit, next_pow2, reduce_to
-from . import Source, solid_extent
+from . import Source
 from .raster import resample_grid
 
 _DEPTH = 16

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..grid import GridError, check_memory, grid_memory_limit
 from . import Frame, Place, Source
-from .raster import mark_aabbs, outside, slack
+from .raster import mark_aabbs, slack
 
 _PCD_TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "<u1", ("U", 2): "<u2", ("U", 4): "<u4",
               ("U", 8): "<u8", ("I", 1): "<i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8"}
