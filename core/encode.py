@@ -27,7 +27,7 @@ VX, VY, VZ = Var("vx"), Var("vy"), Var("vz")
 
 
 @dataclass
-class EnvView:
+class AbstractionView:
     """What an encoding may read: the abstraction and the swept envelope (Max-res voxels)."""
 
     abstraction: Abstraction
@@ -65,7 +65,7 @@ class Encoding:
     name: ClassVar[str]
     description: ClassVar[str] = ""
 
-    def solid(self, view: EnvView) -> Expr:
+    def solid(self, view: AbstractionView) -> Expr:
         raise NotImplementedError
 
 
@@ -73,7 +73,7 @@ class FlatEncoding(Encoding):
     name = "flat"
     description = "every leaf of the abstraction listed in one case (the paper's style; large)"
 
-    def solid(self, view: EnvView) -> Expr:
+    def solid(self, view: AbstractionView) -> Expr:
         a = view.abstraction
         branches = []
         for r, idx in a.leaves_by_level():
@@ -88,7 +88,7 @@ class BoxesEncoding(Encoding):
     name = "boxes"
     description = "the SOLID leaves the swept envelope touches, as a disjunction of index boxes"
 
-    def solid(self, view: EnvView) -> Expr:
+    def solid(self, view: AbstractionView) -> Expr:
         a = view.abstraction
         boxes = [leaf_box(leaf, a.max_res) for leaf in view.envelope_leaves() if a.value(leaf)]
         return disj([box_condition(lo, hi) for lo, hi in _merge_z(boxes)])
@@ -112,7 +112,7 @@ class TableEncoding(Encoding):
     name = "table"
     description = "a dense lookup table of leaf values over the envelope's bounding box (fast explicitly)"
 
-    def solid(self, view: EnvView) -> Expr:
+    def solid(self, view: AbstractionView) -> Expr:
         env = view.envelope
         if not len(env):
             return FALSE
@@ -145,10 +145,10 @@ def successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
     return tuple(dict.fromkeys(opts))  # identical options are one choice
 
 
-def build_model(graph: PoseGraph, stencil: Stencil, view: EnvView, encoding: Encoding,
+def build_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encoding: Encoding,
                 name: str = "voxcegar") -> Model:
     """The collision model of ``graph`` against the abstraction in ``view``."""
-    P, R, Q, M, S = graph.n_poses, stencil.reach, stencil.q, stencil.max_res, stencil.n_spheres
+    P, R, Q, M, S = graph.n_poses, stencil.probe_reach, stencil.q, stencil.max_res, stencil.n_spheres
     if stencil.n_poses != P:
         raise ValueError(f"stencil has {stencil.n_poses} poses, the graph {P}")
     pose = Var("pose")

@@ -58,7 +58,7 @@ class Stencil:
     centre_voxel : (S, P, 3) int, Max-res voxel of each sphere centre, clamped to -(R+1)..M+R
                    (a centre farther out touches no voxel of the grid either way)
     subcell      : (S, P, 3) int in 0..Q-1
-    reach        : R, probe offsets range over -R..R per axis (for every sphere)
+    probe_reach  : R, probe offsets range over -R..R per axis (for every sphere)
     gap2         : ((2R+1) * Q,) int, squared gap by (offset + R) * Q + subcell
     threshold    : (S, P) int, the largest allowed sum of squared gaps per row
     rho          : (S, P) float, inflated radius per row in voxels (radius + clearance + inflation)
@@ -68,7 +68,7 @@ class Stencil:
     centre: np.ndarray            # (S, P, 3) float, sphere centres in voxel units (unclamped)
     centre_voxel: np.ndarray
     subcell: np.ndarray
-    reach: int
+    probe_reach: int
     gap2: np.ndarray
     threshold: np.ndarray
     rho: np.ndarray
@@ -121,7 +121,7 @@ class Stencil:
         c = (pos[None, :, :] + np.asarray(self.offsets_m, dtype=float)[:, None, :] - self.translate) / self.voxel_size
         cv = np.floor(c).astype(np.int64)
         sub = np.clip(np.floor((c - cv) * self.q).astype(np.int64), 0, self.q - 1)
-        cv = np.clip(cv, -(self.reach + 1), self.max_res + self.reach)
+        cv = np.clip(cv, -(self.probe_reach + 1), self.max_res + self.probe_reach)
         rho = (np.asarray(self.radii)[:, None] + self.clearance + np.asarray(inflation, float)[None, :]) / self.voxel_size
         self.centre = np.concatenate([self.centre, c], axis=1)
         self.centre_voxel = np.concatenate([self.centre_voxel, cv], axis=1)
@@ -142,7 +142,7 @@ class Stencil:
 
     def make_exact(self, rows: "Sequence[tuple[int, int]]") -> None:
         """Make rows (sphere, pose) exact: touched iff the inflated sphere meets the voxel (+ slack)."""
-        r = self.reach
+        r = self.probe_reach
         o = np.arange(-r, r + 1)
         for s, p in rows:
             x = self.centre[s, p]
@@ -175,12 +175,12 @@ class Stencil:
 
     def offsets(self) -> np.ndarray:
         """(K, 3) int: every probe offset -R..R per axis (K = (2R+1)^3), x slowest."""
-        r = np.arange(-self.reach, self.reach + 1)
+        r = np.arange(-self.probe_reach, self.probe_reach + 1)
         return np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
 
     def chunk_poses(self, budget_bytes: int = 256 * 2**20) -> int:
         """How many poses one vectorised pass may take: about 40 bytes per (pose, probe)."""
-        return max(1, int(budget_bytes // (40 * (2 * self.reach + 1) ** 3)))
+        return max(1, int(budget_bytes // (40 * (2 * self.probe_reach + 1) ** 3)))
 
     def touched(self, pose: int) -> np.ndarray:
         """(n, 3) int: the Max-res voxels (inside the grid) the robot may touch at ``pose``, unique."""
@@ -199,7 +199,7 @@ class Stencil:
 
     def _touched_rows(self, s: int, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         off = self.offsets()
-        r, q = self.reach, self.q
+        r, q = self.probe_reach, self.q
         base = (off + r) * q                                                # (K, 3)
         idx = base[None, :, :] + self.subcell[s, poses][:, None, :]         # (n, K, 3)
         g = self.gap2

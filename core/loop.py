@@ -15,10 +15,10 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from .abstraction import Abstraction, Snapshot
-from .analysis import Counterexample, analyse
+from .counterexample import Counterexample, analyse
 from .contact import FLOAT_TOL, Contact
 from .backend import Backend
-from .encode import EnvView, Encoding, build_model
+from .encode import AbstractionView, Encoding, build_model
 from .geometry import Stencil, union_rows
 from .grid import VoxelGrid
 from .model import size_of
@@ -198,7 +198,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
     while True:
         if timed_out():
             return _finish(out, t0, reason=timeout_reason())
-        view = EnvView(a, envelope)
+        view = AbstractionView(a, envelope)
         model = build_model(graph, stencil, view, encoding, name="voxcegar")
         it = Iteration(len(out.iterations) + 1, a.n_leaves, _leaves_in_model(view), size_of(model), 0.0, "")
         say("check", {"iteration": it.index, "leaves": it.leaves, "backend": backend.name})
@@ -410,7 +410,7 @@ def _solid_in_leaf(cex: Counterexample, a: Optional[Abstraction]) -> np.ndarray:
     return v[(v // s == np.asarray(cex.leaf.index)).all(axis=1)]
 
 
-def _leaves_in_model(view: EnvView) -> int:
+def _leaves_in_model(view: AbstractionView) -> int:
     return len(view.envelope_leaves())
 
 

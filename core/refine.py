@@ -15,7 +15,7 @@ from typing import ClassVar
 import numpy as np
 
 from .abstraction import Abstraction, Leaf
-from .analysis import Counterexample
+from .counterexample import Counterexample
 from .geometry import Stencil
 
 

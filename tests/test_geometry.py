@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from voxcegar.core.abstraction import Abstraction
-from voxcegar.core.encode import EnvView, build_model
+from voxcegar.core.encode import AbstractionView, build_model
 from voxcegar.core.geometry import Stencil
 from voxcegar.core.grid import VoxelGrid
 from voxcegar.core.model import evaluate
@@ -69,7 +69,7 @@ def test_model_hit_equals_geometry(encoding, base):
     graph = build_pose_graph([("a", pts)], "a", {"a": []}, 0.2)
     stn = Stencil.build(graph.positions, grid.translate, grid.voxel_size, 8, 0.21, graph.max_spacing())
     a = Abstraction(grid, base)
-    model = build_model(graph, stn, EnvView(a, stn.envelope()), get_encoding(encoding)())
+    model = build_model(graph, stn, AbstractionView(a, stn.envelope()), get_encoding(encoding)())
     off = stn.offsets()
     values, _ = a.export()
     for p in range(graph.n_poses):
@@ -91,7 +91,7 @@ def test_several_spheres_model_equals_geometry_and_union():
     singles = [Stencil.build(graph.positions + np.asarray(o), grid.translate, grid.voxel_size, 16, r,
                              graph.max_spacing()) for o, r in spheres]
     a = Abstraction(grid, 4)
-    model = build_model(graph, stn, EnvView(a, stn.envelope()), get_encoding("boxes")())
+    model = build_model(graph, stn, AbstractionView(a, stn.envelope()), get_encoding("boxes")())
     assert model.inputs["sph"].hi == 2
     off = stn.offsets()
     values, _ = a.export()

@@ -199,8 +199,8 @@ def test_motion_refinement_stops_unknown_below_the_tolerance(beside):
 def _real_trace(problem):
     """A genuine counterexample of the model (from explicit), and the model."""
     from voxcegar.core.abstraction import Abstraction
-    from voxcegar.core.encode import EnvView, build_model
-    model = build_model(problem.graph, problem.stencil, EnvView(Abstraction(problem.grid, 16), problem.envelope),
+    from voxcegar.core.encode import AbstractionView, build_model
+    model = build_model(problem.graph, problem.stencil, AbstractionView(Abstraction(problem.grid, 16), problem.envelope),
                         BoxesEncoding())
     res = explicit().check(model)
     assert res.verdict is Verdict.UNSAFE

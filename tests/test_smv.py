@@ -244,12 +244,12 @@ def test_unreachable_out_of_range_is_fine(nusmv):
 def test_encoder_model_agrees(nusmv):
     from voxcegar.core import plugins
     from voxcegar.core.abstraction import Abstraction
-    from voxcegar.core.encode import EnvView, build_model
+    from voxcegar.core.encode import AbstractionView, build_model
     from voxcegar.core.loop import load_problem
     scen = Path(__file__).resolve().parents[1] / "examples" / "pick_and_place" / "collision.toml"
     problem = load_problem(scen, 16)
     for enc in ("boxes", "flat"):
-        view = EnvView(Abstraction(problem.grid, 4), problem.envelope)
+        view = AbstractionView(Abstraction(problem.grid, 4), problem.envelope)
         model = build_model(problem.graph, problem.stencil, view, plugins.get_encoding(enc)())
         both_agree(model, nusmv)
 
