@@ -285,6 +285,7 @@ class _Fitter:
             return t
         return Case(tuple(conds), t)  # the clamp itself is a squash
 
+    # over 80 lines: one rule per IR operator, each next to its argument; split, they would read apart
     def sq(self, e: Expr, L: Optional[int], H: Optional[int]) -> Expr:
         """A squash of integer ``e`` into ``[L, H]`` (None: that side unbounded) that fits.
 
