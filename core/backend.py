@@ -15,6 +15,21 @@ from .model import Model
 from .result import BackendError, CheckResult, ProgressFn
 
 
+#: the capabilities a backend declares; selection (plugins.get_backend, the loop) filters on them
+PROOF = "proof"          # can prove SAFE (a complete search, a fixpoint, induction)
+SHORTEST = "shortest"    # its counterexamples are shortest (the workflow then equals the direct run)
+INPUTS = "inputs"        # checks models with free inputs (the collision model's probe)
+CHOICE = "choice"        # checks nondeterministic next (several options: branches in the behaviour)
+CAPABILITIES = (PROOF, SHORTEST, INPUTS, CHOICE)
+#: what the refinement loop's collision model needs of every backend
+LOOP_NEEDS = frozenset({INPUTS, CHOICE})
+
+
+def missing_capabilities(backend: Any, needs: "frozenset[str] | set[str]") -> list[str]:
+    """The capabilities in ``needs`` that ``backend`` (a class, or an instance with its options) lacks."""
+    return sorted(set(needs) - set(backend.capabilities))
+
+
 class ModelNotSupported(BackendError):
     """The backend cannot represent this model (a capability limit the message names); never a verdict."""
 
@@ -24,8 +39,7 @@ class Backend(ABC):
 
     name: ClassVar[str]
     description: ClassVar[str] = ""
-    #: what the backend can do: "proof" (can say SAFE), "shortest" (its
-    #: counterexamples are shortest), "inputs" (handles model inputs), ...
+    #: what the backend can do, from CAPABILITIES (an instance may narrow it by its options)
     capabilities: ClassVar[frozenset[str]] = frozenset()
     #: environment encoding used when the user does not choose one
     preferred_encoding: ClassVar[str] = "boxes"

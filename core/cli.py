@@ -157,7 +157,9 @@ def _verify(args: argparse.Namespace) -> int:
     cfg = resolve_verify(scenario, {"base": args.base, "max": args.max, "backend": args.backend,
                                     "refine": args.refine, "encoding": args.encoding, "timeout": args.timeout})
     given = {"backend": args.backend, "refine": args.refine, "encoding": args.encoding}
-    backend_cls = _named(scenario, given, "backend", cfg["backend"], plugins.get_backend)
+    from .backend import LOOP_NEEDS, PROOF, missing_capabilities
+    backend_cls = _named(scenario, given, "backend", cfg["backend"],
+                         lambda n: plugins.get_backend(n, requires=LOOP_NEEDS))
     refiner = _named(scenario, given, "refine", cfg["refine"], plugins.get_refiner)()
     encoding_name = cfg["encoding"] or backend_cls.preferred_encoding
     encoding = _named(scenario, given, "encoding", encoding_name, plugins.get_encoding)()
@@ -167,6 +169,9 @@ def _verify(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise plugins.PluginError(str(exc)) from None
     _, backend_detail = backend_cls.availability()
+    if missing_capabilities(backend, {PROOF}):
+        print(f"voxcegar: warning: backend {backend.name} with these options never proves SAFE: a run without a "
+              f"collision ends UNKNOWN", file=sys.stderr)
     for flag, path in (("--json", args.json), ("--figure", args.figure), ("--report", args.report)):
         _check_writable(flag, path)
     if args.figure:

@@ -175,6 +175,11 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
     the abstract voxel a spurious counterexample hit, through the strategy) and behavioural (cut the
     steps around a pose whose hit is only within the motion inflation, or make its sphere test exact).
     """
+    from .backend import LOOP_NEEDS, missing_capabilities
+    lacks = missing_capabilities(backend, LOOP_NEEDS)
+    if lacks:  # fail at selection, before any work, not in the middle of a check
+        from .errors import PluginError
+        raise PluginError(f"backend {backend.name!r} cannot check the collision model: it lacks {', '.join(lacks)}")
     t0 = time.perf_counter()
     start = t0 if started is None else started
     a = Abstraction(problem.grid, base)

@@ -262,9 +262,15 @@ def _pick(kind: str, table: dict[str, Any], name: str) -> Any:
     return table[name]
 
 
-def get_backend(name: str) -> Any:
-    """The Backend class ``name``; PluginError if unknown or not available here."""
+def get_backend(name: str, requires: "frozenset[str] | set[str]" = frozenset()) -> Any:
+    """The Backend class ``name``; PluginError if unknown, not available here, or lacking a capability in
+    ``requires`` (core/backend.py CAPABILITIES), as pySMT's factory filters solvers by logic."""
+    from .backend import missing_capabilities
     cls = _pick("backend", backends(), name)
+    lacks = missing_capabilities(cls, requires)
+    if lacks:
+        raise PluginError(f"backend {name!r} lacks {', '.join(lacks)} (it has: "
+                          f"{', '.join(sorted(cls.capabilities)) or 'none'})")
     try:
         ok, detail = cls.availability()
     except Exception as exc:

@@ -455,3 +455,21 @@ def test_need_and_shared_data_skip_locally_and_fail_under_ci(tmp_path, ci, want)
     if ci:  # the fixture fails in setup (an error), the helper in the test (a failure): both fail the run
         assert "every optional part .ci/run installs must be present" in p.stdout
         assert "During handling" not in p.stdout
+
+
+def test_capabilities_drive_selection():
+    """A backend lacking what is required fails at selection, naming what it lacks (pySMT's factory style)."""
+    from voxcegar.core.backend import INPUTS, LOOP_NEEDS, PROOF, SHORTEST
+    assert plugins.get_backend("explicit", requires={PROOF, SHORTEST, INPUTS}).name == "explicit"
+    with pytest.raises(plugins.PluginError, match="lacks shortest"):
+        _select_lacking(SHORTEST)  # nuxmv (IC3) declares no shortest counterexamples
+    for name in ("explicit", "bmc", "nusmv"):
+        assert LOOP_NEEDS <= plugins.backends()[name].capabilities
+
+
+def _select_lacking(cap):
+    from voxcegar.core import plugins as p
+    for name, cls in sorted(p.backends().items()):
+        if cap not in cls.capabilities:
+            return p.get_backend(name, requires={cap})
+    pytest.skip(f"every registered backend has {cap}")
