@@ -162,6 +162,7 @@ def test_a_trace_that_does_not_replay_is_unknown(wall):
 
     class Forger(Backend):
         name = "forger-test"
+        capabilities = frozenset({"inputs", "choice"})
 
         @classmethod
         def availability(cls):
@@ -239,3 +240,17 @@ def test_an_unsettled_near_miss_does_not_hide_a_later_contact(tmp_path):
     assert o.verdict is Verdict.UNSAFE and o.contact is not None
     assert any(m["kind"] == "unresolved" for it in o.iterations for m in it.motion)
     assert o.contact.position[2] > 1.3 and o.contact.position[0] > 1.155  # on the last step, not beside
+
+
+def test_a_backend_lacking_what_the_model_needs_fails_at_selection(wall):
+    from voxcegar.core.backend import Backend
+
+    class NoInputs(Backend):
+        name = "no-inputs-test"
+        capabilities = frozenset({"proof", "choice"})
+
+        def check(self, model, *, timeout=None, progress=None):
+            raise AssertionError("never called")
+
+    with pytest.raises(plugins.PluginError, match="'no-inputs-test' cannot check the collision model: it lacks inputs"):
+        run(wall, NoInputs(), plugins.get_refiner("single")(), BoxesEncoding(), 2)
