@@ -146,9 +146,7 @@ def _console(quiet: bool, stderr: bool = False) -> Any:
 
 def _verify(args: argparse.Namespace) -> int:
     from . import plugins
-    from .environment import load_grid, max_grid, split_warnings
-    from .loop import prepare, run
-    from .motion import MotionError
+    from .loop import run
     from .report import build_report, render, write_json
     from .scenario import load_scenario, resolve_verify
 
@@ -181,32 +179,22 @@ def _verify(args: argparse.Namespace) -> int:
         if not PLOTLY_JS.is_file():  # the vendored plotly.js is package data; without it, the plotly package's
             _need("plotly", "--report", "report")
 
-    grid, notes = load_grid(scenario.environment, source=str(args.scenario))
-    src = "command line" if args.max is not None else args.scenario
-    grid, more = max_grid(grid, cfg["max"], src)
-    notes += more
+    from .loop import PrepareTimeout, problem_from
     base = cfg["base"]
-    if base > grid.resolution:
-        raise _InputError(f"{'command line' if args.base is not None else args.scenario}: verify.base = {base}: "
-                          f"above Max-resolution {grid.resolution}")
-    from .geometry import StencilError
-    from .loop import PrepareTimeout
     deadline = None if cfg["timeout"] is None else t0 + cfg["timeout"]
     try:
-        problem = prepare(scenario, grid, deadline=deadline)
-    except MotionError as exc:
-        raise _InputError(f"{args.scenario}: {exc}") from None
-    except StencilError as exc:
-        raise _InputError(f"{args.scenario}: robot: {exc}") from None
+        problem = problem_from(scenario, cfg["max"], source=str(args.scenario),
+                               max_source="command line" if args.max is not None else None, base=base,
+                               base_source="command line" if args.base is not None else None, deadline=deadline)
     except PrepareTimeout as exc:
         # no verdict without a check: UNKNOWN, with the limit the user gave
         from .report import unknown_report
         report = unknown_report(name=scenario.name, scenario=str(args.scenario),
                                 reason=f"timeout after {cfg['timeout']:g} s (the limit you gave), while {exc}",
                                 backend=backend.name, backend_detail=backend_detail, base=base,
-                                max_res=grid.resolution, refine=refiner.name, encoding=encoding.name,
+                                max_res=exc.max_res, refine=refiner.name, encoding=encoding.name,
                                 paper_mode=args.paper_mode, clearance=scenario.clearance,
-                                notes=notes, warnings=list(scenario.warnings))
+                                notes=exc.notes, warnings=list(scenario.warnings))
         report["seconds_total"] = round(time.perf_counter() - t0, 4)
         args.last_report = report
         print(_verdict_line(report), flush=True, file=_human(args))
@@ -218,9 +206,6 @@ def _verify(args: argparse.Namespace) -> int:
             if not args.quiet:
                 print(f"wrote {args.json}", file=sys.stderr)
         return EXIT_UNKNOWN
-    notes, grid_warnings = split_warnings(notes)
-    problem.warnings += grid_warnings
-    problem.notes = notes + problem.notes
     for w in problem.warnings:
         print(f"voxcegar: warning: {w}", file=sys.stderr)
     if args.strict and problem.warnings:
@@ -238,7 +223,7 @@ def _verify(args: argparse.Namespace) -> int:
     finally:
         stop()
     report = build_report(problem, outcome, scenario=str(args.scenario), backend=backend.name,
-                          backend_detail=backend_detail, base=base, max_res=grid.resolution,
+                          backend_detail=backend_detail, base=base, max_res=problem.grid.resolution,
                           refine=refiner.name, encoding=encoding.name, paper_mode=args.paper_mode)
     report["seconds_total"] = round(time.perf_counter() - t0, 4)
     _name_contact(report, problem, outcome, scenario)

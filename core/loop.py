@@ -35,6 +35,9 @@ MOTION_TOLERANCE = 1e-4
 class PrepareTimeout(Exception):
     """The time limit passed while preparing the problem (sampling, probe geometry, envelope)."""
 
+    notes: list[str] = []   # what was done to the grid so far (set by problem_from)
+    max_res: int = 0
+
 
 @dataclass
 class Problem:
@@ -93,22 +96,43 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: Optional[float] = Non
     return Problem(scenario.name, grid, graph, stencil, envelope, notes, warnings, clearance)
 
 
-def load_problem(path: "str | Path", max_res: Optional[int]) -> Problem:
-    """Scenario file -> its Max grid (``max_res``; None = the grid's own) -> the prepared problem.
+def problem_from(scenario: Scenario, max_res: Optional[int], *, source: str, max_source: Optional[str] = None,
+                 base: Optional[int] = None, base_source: Optional[str] = None,
+                 deadline: Optional[float] = None) -> Problem:
+    """A validated scenario -> its Max grid (``max_res``; None = the grid's own) -> the prepared problem.
 
-    Grid notes and warnings are kept in the problem (the CLI does the same with more care for naming).
-    """
+    The one way there, for the CLI, sweeps, benchmarks and tests. ``source`` names the scenario file in
+    messages (``max_source``/``base_source``: where verify.max / verify.base came from, e.g. "command line");
+    ``base`` is checked against the Max grid before anything large is built. Bad input is an InputError
+    naming the file; :class:`PrepareTimeout` (with the notes so far) when ``deadline`` passes."""
     from .environment import load_grid, max_grid, split_warnings
-    from .scenario import load_scenario
+    from .errors import InputError
+    from .geometry import StencilError
+    from .motion import MotionError
 
-    scenario = load_scenario(path)
-    grid, notes = load_grid(scenario.environment, source=str(path))
-    grid, more = max_grid(grid, max_res, str(path))
-    problem = prepare(scenario, grid)
+    grid, notes = load_grid(scenario.environment, source=source)
+    grid, more = max_grid(grid, max_res, max_source or source)
     notes, warnings = split_warnings(notes + more)
+    if base is not None and base > grid.resolution:
+        raise InputError(f"{base_source or source}: verify.base = {base}: above Max-resolution {grid.resolution}")
+    try:
+        problem = prepare(scenario, grid, deadline=deadline)
+    except MotionError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    except StencilError as exc:
+        raise InputError(f"{source}: robot: {exc}") from None
+    except PrepareTimeout as exc:
+        exc.notes, exc.max_res = notes, grid.resolution
+        raise
     problem.notes = notes + problem.notes
     problem.warnings += warnings
     return problem
+
+
+def load_problem(path: "str | Path", max_res: Optional[int]) -> Problem:
+    """Scenario file -> the prepared problem at Max ``max_res`` (None = the grid's own)."""
+    from .scenario import load_scenario
+    return problem_from(load_scenario(path), max_res, source=str(path))
 
 
 @dataclass
