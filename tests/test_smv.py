@@ -574,6 +574,15 @@ def test_fitting_keeps_every_comparison_and_fits(inv):
     # reference evaluator, and every node of the fitted model is within 32 bits -- or the model
     # is refused with the reason
     model = _grid_model(inv).validate()
+    # the reference evaluator computes in int64: only models whose every value fits it are a reference
+    from hypothesis import assume
+    from voxcegar.core.model import children as _children
+    bounds, todo = Bounds(model), [inv]
+    while todo:
+        x = todo.pop()
+        lo, hi = bounds(x)
+        assume(-2**62 < lo and hi < 2**62)
+        todo.extend(_children(x))
     try:
         fitted = fit_model(model)
     except ModelNotSupported as exc:
