@@ -199,11 +199,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
     the abstract voxel a spurious counterexample hit, through the strategy) and behavioural (cut the
     steps around a pose whose hit is only within the motion inflation, or make its sphere test exact).
     """
-    from .backend import LOOP_NEEDS, missing_capabilities
-    lacks = missing_capabilities(backend, LOOP_NEEDS)
-    if lacks:  # fail at selection, before any work, not in the middle of a check
-        from .errors import PluginError
-        raise PluginError(f"backend {backend.name!r} cannot check the collision model: it lacks {', '.join(lacks)}")
+    _require(backend)
     t0 = time.perf_counter()
     start = t0 if started is None else started
     a = Abstraction(problem.grid, base)
@@ -232,31 +228,13 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         it = Iteration(len(out.iterations) + 1, a.n_leaves, _leaves_in_model(view), size_of(model), 0.0, "")
         say("check", {"iteration": it.index, "leaves": it.leaves, "backend": backend.name})
         remaining = None if timeout is None else max(0.0, timeout - (time.perf_counter() - start))
-        tc = time.perf_counter()
-        try:
-            res: CheckResult = backend.check(model, timeout=remaining,
-                                             progress=lambda info: say("backend", {"iteration": it.index, **info}))
-        except BackendError as exc:
-            it.seconds = time.perf_counter() - tc
-            it.verdict = "error"
-            out.iterations.append(it)
-            return _finish(out, t0, reason=f"backend {backend.name} failed: {exc}")
-        except Exception as exc:  # a bug inside a plugin: name it
-            raise _plugin_error("check", backend, exc) from exc
-        it.seconds = time.perf_counter() - tc
-        it.stats = dict(res.stats)
-        it.verdict = res.verdict.value
+        res = _check(backend, model, it, remaining, say)
         out.iterations.append(it)
-        if res.verdict is Verdict.SAFE:
-            if unresolved:  # the proof left out near misses it could not settle: no SAFE
-                return _finish(out, t0, reason=f"{unresolved[min(unresolved)]}; the rest of the behaviour has no "
-                                               f"contact ({len(unresolved)} such pose(s) left out)")
-            out.verdict, out.proof = Verdict.SAFE, res.proof.value  # type: ignore[union-attr]
-            return _finish(out, t0)
-        if res.verdict is Verdict.UNKNOWN:
-            if timed_out():
-                return _finish(out, t0, reason=timeout_reason(f"; last check: {res.reason}"))
-            return _finish(out, t0, reason=res.reason)
+        if isinstance(res, str):
+            return _finish(out, t0, reason=res)
+        if res.verdict is not Verdict.UNSAFE:
+            late = timeout_reason(f"; last check: {res.reason}") if timed_out() else None
+            return _finish(out, t0, reason=_no_counterexample(out, res, unresolved, late))
         try:
             trace = replay(model, res.trace)  # type: ignore[arg-type]
         except BackendError as exc:
@@ -266,34 +244,19 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         out.counterexample = cex
         it.length, it.pose, it.hit = cex.length, cex.pose, leaf_dict(a, cex.leaf)
         say("counterexample", {"iteration": it.index, "length": cex.length, "pose": cex.pose})
-        if not a.value(cex.leaf):  # the model said SOLID: encoding and abstraction disagree
-            return _finish(out, t0, reason=f"internal error: hit leaf {cex.leaf} is FREE in the abstraction")
+        broken = _inconsistent(cex, a)
+        if broken:
+            return _finish(out, t0, reason=broken)
         at_max = cex.leaf.res == a.max_res
-        if at_max and not a.grid.occupancy[cex.probe_voxel]:  # impossible unless model and grid disagree
-            return _finish(out, t0, reason=f"internal error: the hit Max-res voxel {cex.probe_voxel} is FREE "
-                                           f"in the Max grid")
         if cex.real and (at_max or not paper_mode):
             out.verdict = Verdict.UNSAFE
             out.real_voxel = cex.contact.voxel  # type: ignore[union-attr]
             return _finish(out, t0)
         if not at_max:
-            try:
-                plan = refiner.plan(RefineContext(a, cex, stencil))
-            except Exception as exc:
-                raise _plugin_error("plan", refiner, exc) from exc
-            if not isinstance(plan, RefinePlan):
-                raise _plugin_error("plan", refiner, TypeError(f"returned {type(plan).__name__}, not a RefinePlan"))
-            if not plan.real:
-                if not plan.leaves:
-                    return _finish(out, t0, reason=f"strategy {refiner.name!r} returned an empty refinement plan "
-                                                   f"for a spurious counterexample (pose {cex.pose}, hit "
-                                                   f"{cex.leaf.res}:{cex.leaf.index})")
-                for leaf in plan.leaves:
-                    if not a.is_leaf(leaf):
-                        return _finish(out, t0, reason=f"strategy {refiner.name!r} asked to split {leaf}, "
-                                                       f"not a leaf")
-                    a.refine(leaf)
-                    it.refined.append(leaf_dict(a, leaf))
+            step, why = _structural(refiner, a, cex, stencil, it)
+            if step == "unknown":
+                return _finish(out, t0, reason=why)
+            if step == "refined":
                 out.refinements = a.refinements
                 snap()
                 continue
@@ -303,21 +266,96 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                 return _finish(out, t0)
             if not len(_solid_in_leaf(cex, a)):
                 return _finish(out, t0, reason=f"strategy {refiner.name!r} declared a spurious counterexample real "
-                                               f"({plan.why}), but no voxel the pose touches in the hit leaf is "
+                                               f"({why}), but no voxel the pose touches in the hit leaf is "
                                                f"SOLID at Max-resolution")
         # a SOLID Max voxel is hit, but the exact robot does not touch it: refine the motion
         why = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
         if isinstance(why, str):
             if cex.pose in unresolved:
                 return _finish(out, t0, reason=why)
-            # a near miss below the tolerance: SAFE is out of reach, but a real contact elsewhere may still
-            # be found (UNSAFE needs an exact contact, so leaving the pose's inflation out cannot make one up)
-            unresolved[cex.pose] = why
-            stencil.set_inflation(np.array([cex.pose]), np.zeros(1))
-            it.motion.append({"kind": "unresolved", "pose": cex.pose, "reason": why})
+            _set_aside(cex.pose, why, unresolved, stencil, it)
             continue
         envelope = why
         out.motion_refinements += sum(1 for m in it.motion if m["kind"] == "motion")
+
+
+def _require(backend: Backend) -> None:
+    """Fail at selection, before any work, when the backend cannot check the collision model."""
+    from .backend import LOOP_NEEDS, missing_capabilities
+    from .errors import PluginError
+    lacks = missing_capabilities(backend, LOOP_NEEDS)
+    if lacks:
+        raise PluginError(f"backend {backend.name!r} cannot check the collision model: it lacks {', '.join(lacks)}")
+
+
+def _inconsistent(cex: Counterexample, a: Abstraction) -> Optional[str]:
+    """Why a replayed counterexample contradicts the abstraction (a bug in an encoding), or None."""
+    if not a.value(cex.leaf):  # the model said SOLID: encoding and abstraction disagree
+        return f"internal error: hit leaf {cex.leaf} is FREE in the abstraction"
+    if cex.leaf.res == a.max_res and not a.grid.occupancy[cex.probe_voxel]:
+        return f"internal error: the hit Max-res voxel {cex.probe_voxel} is FREE in the Max grid"
+    return None
+
+
+def _no_counterexample(out: Outcome, res: CheckResult, unresolved: dict[int, str],
+                       late: Optional[str]) -> Optional[str]:
+    """A check without a counterexample: SAFE (setting ``out``) and None, or the UNKNOWN reason."""
+    if res.verdict is Verdict.UNKNOWN:
+        return late or res.reason
+    if unresolved:  # the proof left out near misses it could not settle: no SAFE
+        return (f"{unresolved[min(unresolved)]}; the rest of the behaviour has no contact "
+                f"({len(unresolved)} such pose(s) left out)")
+    out.verdict, out.proof = Verdict.SAFE, res.proof.value  # type: ignore[union-attr]  # SAFE has a proof
+    return None
+
+
+def _set_aside(pose: int, why: str, unresolved: dict[int, str], stencil: Stencil, it: Iteration) -> None:
+    """A near miss below the tolerance: SAFE is out of reach, but a real contact elsewhere may still be
+    found (UNSAFE needs an exact contact, so leaving the pose's inflation out cannot make one up)."""
+    unresolved[pose] = why
+    stencil.set_inflation(np.array([pose]), np.zeros(1))
+    it.motion.append({"kind": "unresolved", "pose": pose, "reason": why})
+
+
+def _check(backend: Backend, model: Any, it: Iteration, remaining: Optional[float],
+           say: Callable[[str, dict[str, Any]], None]) -> "CheckResult | str":
+    """One check, recorded in ``it``; the result, or why the backend failed (never a verdict)."""
+    tc = time.perf_counter()
+    try:
+        res: CheckResult = backend.check(model, timeout=remaining,
+                                         progress=lambda info: say("backend", {"iteration": it.index, **info}))
+    except BackendError as exc:
+        it.seconds, it.verdict = time.perf_counter() - tc, "error"
+        return f"backend {backend.name} failed: {exc}"
+    except Exception as exc:  # a bug inside a plugin: name it
+        raise _plugin_error("check", backend, exc) from exc
+    it.seconds = time.perf_counter() - tc
+    it.stats = dict(res.stats)
+    it.verdict = res.verdict.value
+    return res
+
+
+def _structural(refiner: Refiner, a: Abstraction, cex: Counterexample, stencil: Stencil,
+                it: Iteration) -> tuple[str, str]:
+    """Ask the strategy and split what it names: ("refined", ""), ("unknown", why) when its plan is
+    unusable, or ("real", why) when it says no structural refinement can free the hit."""
+    try:
+        plan = refiner.plan(RefineContext(a, cex, stencil))
+    except Exception as exc:
+        raise _plugin_error("plan", refiner, exc) from exc
+    if not isinstance(plan, RefinePlan):
+        raise _plugin_error("plan", refiner, TypeError(f"returned {type(plan).__name__}, not a RefinePlan"))
+    if plan.real:
+        return "real", plan.why
+    if not plan.leaves:
+        return "unknown", (f"strategy {refiner.name!r} returned an empty refinement plan for a spurious "
+                           f"counterexample (pose {cex.pose}, hit {cex.leaf.res}:{cex.leaf.index})")
+    for leaf in plan.leaves:
+        if not a.is_leaf(leaf):
+            return "unknown", f"strategy {refiner.name!r} asked to split {leaf}, not a leaf"
+        a.refine(leaf)
+        it.refined.append(leaf_dict(a, leaf))
+    return "refined", ""
 
 
 def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
