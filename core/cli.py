@@ -16,7 +16,8 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 EXIT_SAFE, EXIT_UNSAFE, EXIT_UNKNOWN = 0, 1, 2
 EXIT_INPUT, EXIT_PLUGIN, EXIT_INSTALL, EXIT_INTERNAL = 3, 4, 5, 6
@@ -104,7 +105,7 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     try:
         parser = _parser()
     except Exception as exc:  # a broken plugin must not give a traceback either
@@ -145,31 +146,15 @@ def _console(quiet: bool, stderr: bool = False) -> Any:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from . import plugins
     from .loop import run
-    from .report import build_report, render, write_json
+    from .report import build_report, render
     from .scenario import load_scenario, resolve_verify
 
     t0 = time.perf_counter()
     scenario = load_scenario(args.scenario)
     cfg = resolve_verify(scenario, {"base": args.base, "max": args.max, "backend": args.backend,
                                     "refine": args.refine, "encoding": args.encoding, "timeout": args.timeout})
-    given = {"backend": args.backend, "refine": args.refine, "encoding": args.encoding}
-    from .backend import LOOP_NEEDS, PROOF, missing_capabilities
-    backend_cls = _named(scenario, given, "backend", cfg["backend"],
-                         lambda n: plugins.get_backend(n, requires=LOOP_NEEDS))
-    refiner = _named(scenario, given, "refine", cfg["refine"], plugins.get_refiner)()
-    encoding_name = cfg["encoding"] or backend_cls.preferred_encoding
-    encoding = _named(scenario, given, "encoding", encoding_name, plugins.get_encoding)()
-    opts = _backend_options(args)
-    try:
-        backend = backend_cls(**opts)
-    except ValueError as exc:
-        raise plugins.PluginError(str(exc)) from None
-    _, backend_detail = backend_cls.availability()
-    if missing_capabilities(backend, {PROOF}):
-        print(f"voxcegar: warning: backend {backend.name} with these options never proves SAFE: a run without a "
-              f"collision ends UNKNOWN", file=sys.stderr)
+    backend, backend_detail, refiner, encoding = _select(args, scenario, cfg)
     for flag, path in (("--json", args.json), ("--figure", args.figure), ("--report", args.report)):
         _check_writable(flag, path)
     if args.figure:
@@ -186,8 +171,7 @@ def _verify(args: argparse.Namespace) -> int:
         problem = problem_from(scenario, cfg["max"], source=str(args.scenario),
                                max_source="command line" if args.max is not None else None, base=base,
                                base_source="command line" if args.base is not None else None, deadline=deadline)
-    except PrepareTimeout as exc:
-        # no verdict without a check: UNKNOWN, with the limit the user gave
+    except PrepareTimeout as exc:  # no verdict without a check: UNKNOWN, with the limit the user gave
         from .report import unknown_report
         report = unknown_report(name=scenario.name, scenario=str(args.scenario),
                                 reason=f"timeout after {cfg['timeout']:g} s (the limit you gave), while {exc}",
@@ -195,17 +179,7 @@ def _verify(args: argparse.Namespace) -> int:
                                 max_res=exc.max_res, refine=refiner.name, encoding=encoding.name,
                                 paper_mode=args.paper_mode, clearance=scenario.clearance,
                                 notes=exc.notes, warnings=list(scenario.warnings))
-        report["seconds_total"] = round(time.perf_counter() - t0, 4)
-        args.last_report = report
-        print(_verdict_line(report), flush=True, file=_human(args))
-        if not args.quiet:
-            from .report import what_next
-            print(what_next(report), flush=True, file=_human(args))
-        if args.json:
-            write_json(report, args.json)
-            if not args.quiet:
-                print(f"wrote {args.json}", file=sys.stderr)
-        return EXIT_UNKNOWN
+        return _early_unknown(args, report, t0)
     for w in problem.warnings:
         print(f"voxcegar: warning: {w}", file=sys.stderr)
     if args.strict and problem.warnings:
@@ -234,6 +208,56 @@ def _verify(args: argparse.Namespace) -> int:
         print(_verdict_line(report), flush=True, file=_human(args))
     else:
         render(report, console)
+    failed = _write_outputs(args, report, problem, outcome, scenario)
+    kept = [it.stats["files"] for it in outcome.iterations if "files" in it.stats]
+    if kept:
+        print(f"voxcegar: kept the checker's files of {len(kept)} check(s): {kept[0]}"
+              + (f" .. {kept[-1]}" if len(kept) > 1 else ""), file=sys.stderr)
+    for f in failed:
+        print(f"voxcegar: error: could not write {f}", file=sys.stderr)
+    return code  # the verdict's code even when an output failed (said on stderr above)
+
+
+def _select(args: argparse.Namespace, scenario: Any, cfg: dict[str, Any]) -> tuple[Any, str, Any, Any]:
+    """The backend (with its options), its detail line, the strategy and the encoding; fails at selection."""
+    from . import plugins
+    from .backend import LOOP_NEEDS, PROOF, missing_capabilities
+    given = {"backend": args.backend, "refine": args.refine, "encoding": args.encoding}
+    backend_cls = _named(scenario, given, "backend", cfg["backend"],
+                         lambda n: plugins.get_backend(n, requires=LOOP_NEEDS))
+    refiner = _named(scenario, given, "refine", cfg["refine"], plugins.get_refiner)()
+    encoding_name = cfg["encoding"] or backend_cls.preferred_encoding
+    encoding = _named(scenario, given, "encoding", encoding_name, plugins.get_encoding)()
+    try:
+        backend = backend_cls(**_backend_options(args))
+    except ValueError as exc:
+        raise plugins.PluginError(str(exc)) from None
+    _, backend_detail = backend_cls.availability()
+    if missing_capabilities(backend, {PROOF}):
+        print(f"voxcegar: warning: backend {backend.name} with these options never proves SAFE: a run without a "
+              f"collision ends UNKNOWN", file=sys.stderr)
+    return backend, backend_detail, refiner, encoding
+
+
+def _early_unknown(args: argparse.Namespace, report: dict[str, Any], t0: float) -> int:
+    """Say and write the report of a run that ended before its first check."""
+    from .report import what_next, write_json
+    report["seconds_total"] = round(time.perf_counter() - t0, 4)
+    args.last_report = report
+    print(_verdict_line(report), flush=True, file=_human(args))
+    if not args.quiet:
+        print(what_next(report), flush=True, file=_human(args))
+    if args.json:
+        write_json(report, args.json)
+        if not args.quiet:
+            print(f"wrote {args.json}", file=sys.stderr)
+    return EXIT_UNKNOWN
+
+
+def _write_outputs(args: argparse.Namespace, report: dict[str, Any], problem: Any, outcome: Any,
+                   scenario: Any) -> list[str]:
+    """--json, --figure, --report, each after the verdict is out; what failed (said, not raised)."""
+    from .report import write_json
     failed = []
     for what, write in (("--json", lambda: write_json(report, args.json) if args.json else None),
                         ("--figure", lambda: _figure(problem, outcome, args.figure) if args.figure else None),
@@ -249,13 +273,7 @@ def _verify(args: argparse.Namespace) -> int:
         path = {"--json": args.json, "--figure": args.figure, "--report": args.report}[what]
         if path and not args.quiet:
             print(f"wrote {path}", file=sys.stderr)
-    kept = [it.stats["files"] for it in outcome.iterations if "files" in it.stats]
-    if kept:
-        print(f"voxcegar: kept the checker's files of {len(kept)} check(s): {kept[0]}"
-              + (f" .. {kept[-1]}" if len(kept) > 1 else ""), file=sys.stderr)
-    for f in failed:
-        print(f"voxcegar: error: could not write {f}", file=sys.stderr)
-    return code  # the verdict's code even when an output failed (said on stderr above)
+    return failed
 
 
 def _human(args: argparse.Namespace) -> Any:
@@ -350,7 +368,7 @@ def _name_contact(report: dict[str, Any], problem: Any, outcome: Any, scenario: 
     env = scenario.environment
     box = c["voxel"]["box"]
     if env.kind == "boxes" and box is not None:
-        names = [n for (lo, hi), n in zip(env.boxes, env.box_names or [None] * len(env.boxes))
+        names = [n for (lo, hi), n in zip(env.boxes, env.box_names or [None] * len(env.boxes), strict=True)
                  if n and all(lo[i] <= box[1][i] and box[0][i] <= hi[i] for i in range(3))]
         if names:
             k["obstacle"] = names[0]
@@ -381,7 +399,7 @@ def _named(scenario: Any, given: dict[str, Any], key: str, name: str, pick: Any)
         raise
 
 
-def _check_writable(flag: str, path: Optional[str]) -> None:
+def _check_writable(flag: str, path: str | None) -> None:
     """Refuse an output path whose folder is missing or not writable before any work is done."""
     import os
     if path is None:
@@ -434,7 +452,7 @@ def _progress(tty: bool, console: Any) -> tuple[Any, Any]:
     status.start()
     state: dict[str, Any] = {}
 
-    def update(kind: str, info: dict[str, Any]) -> None:
+    def update(_kind: str, info: dict[str, Any]) -> None:  # the loop's say(kind, info); every kind updates the line
         state.update(info)
         msg = f"check {state.get('iteration', '?')}: {state.get('leaves', '?')} leaves"
         if "states" in state:
@@ -465,7 +483,7 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plugins(args: argparse.Namespace) -> int:
+def _plugins(args: argparse.Namespace) -> int:  # noqa: ARG001  (every subcommand handler takes the parsed args)
     from . import plugins
     from rich.table import Table
 
