@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, Optional
+from typing import Any
 
 import pysmt
 from pysmt.environment import Environment, pop_env, push_env
@@ -62,7 +62,7 @@ def _solver_version(name: str) -> str:
 
 
 def reachability_diameter(model: Model, state_limit: int, input_limit: int = 4096,
-                          deadline: Optional[float] = None) -> Optional[int]:
+                          deadline: float | None = None) -> int | None:
     """The largest BFS distance from the initial states of any reachable state, or None.
 
     Exact: the states are explored with the reference evaluator, every next-option and
@@ -108,8 +108,8 @@ class BmcBackend(Backend):
             raise ValueError(f"backend bmc: SMT solver {name!r} is not installed "
                              f"(installed pySMT solvers: {have})")
         self.solver_version = solvers[name]
-        self._path: Optional[Path] = None  # the last check's base solver and path
-        self._diameters: dict[Any, Optional[int]] = {}
+        self._path: Path | None = None  # the last check's base solver and path
+        self._diameters: dict[Any, int | None] = {}
         self._lock = threading.Lock()  # one check at a time on the kept path
 
     @classmethod
@@ -122,8 +122,8 @@ class BmcBackend(Backend):
 
     # ------------------------------------------------------------ check
 
-    def check(self, model: Model, *, timeout: Optional[float] = None,
-              progress: Optional[ProgressFn] = None) -> CheckResult:
+    def check(self, model: Model, *, timeout: float | None = None,
+              progress: ProgressFn | None = None) -> CheckResult:
         model.validate()
         width, bounds = model_width(model)
         key = (transition_key(model, list(model.inputs)), self.opts["solver"])
@@ -142,7 +142,7 @@ class BmcBackend(Backend):
             finally:
                 pop_env()
 
-    def diameter(self, model: Model, deadline: Optional[float]) -> Optional[int]:
+    def diameter(self, model: Model, deadline: float | None) -> int | None:
         """:func:`reachability_diameter`, remembered for models with the same transition part.
 
         The refinement loop changes only the environment between checks, never the

@@ -28,7 +28,7 @@ selectors live in their own push/pop scope on top of it, popped when the check e
 from __future__ import annotations
 
 import time
-from typing import Any, Optional
+from typing import Any
 
 from pysmt.exceptions import SolverReturnedUnknownResultError
 
@@ -64,7 +64,7 @@ class Engine:
     """One check: the base solver (kept in ``path`` across checks) and the step solver, and their unrollings."""
 
     def __init__(self, backend: Any, model: Model, path: Path, bounds: Bounds,
-                 timeout: Optional[float], progress: Optional[ProgressFn]) -> None:
+                 timeout: float | None, progress: ProgressFn | None) -> None:
         self.b = backend
         self.model = model
         self.path = path
@@ -82,7 +82,7 @@ class Engine:
                                       "solver_calls": 0, "solver_seconds": 0.0,
                                       "base_calls": 0, "step_calls": 0, "width": self.width}
         self.tr = Translator(model, self.mgr, self.width, bounds)
-        self.diameter: Optional[int] = None
+        self.diameter: int | None = None
         # base solver: the path s_0..s_k (kept in ``path``), and in a pushed scope this check's
         # bad copy (S*, I*), its link literals l_k -> S* = s_k and range selectors (``scoped``)
         self.base: Any = None
@@ -92,7 +92,7 @@ class Engine:
         self.links: list[Any] = []
         self.scoped: list[Any] = []
         self.pushed = False
-        self.last_range: Optional[tuple[int, int]] = None  # the depths of the last base query
+        self.last_range: tuple[int, int] | None = None  # the depths of the last base query
         # step solver: the simple path u_0..u_k, its inputs, "bad at u_j" flags and terms
         self.step: Any = None
         self.us: list[dict[str, Any]] = []
@@ -241,7 +241,7 @@ class Engine:
         self.base.add_assertion(f)
         self.scoped.append(f)
 
-    def _loop(self, diameter: Optional[int]) -> CheckResult:
+    def _loop(self, diameter: int | None) -> CheckResult:
         max_depth = self.b.opts["max_depth"]
         doubling = self.b.opts["search"] == "doubling"
         checked = -1      # no counterexample of depth <= checked
@@ -329,7 +329,7 @@ class Engine:
         self._scoped(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
         return self._solve(self.base, [sel], "base")
 
-    def _step_due(self, k: int, diameter: Optional[int]) -> bool:
+    def _step_due(self, k: int, diameter: int | None) -> bool:
         """Interleave: k = 0 always; later step cases while they cost at most a share of the base case."""
         if k == 0:
             return True

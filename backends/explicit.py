@@ -10,7 +10,7 @@ so the answer is deterministic.
 from __future__ import annotations
 
 import time
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -48,8 +48,8 @@ class ExplicitBackend(Backend):
         super().__init__(**opts)
         self._cache: dict[Any, Exploration] = {}
 
-    def check(self, model: Model, *, timeout: Optional[float] = None,
-              progress: Optional[ProgressFn] = None) -> CheckResult:
+    def check(self, model: Model, *, timeout: float | None = None,
+              progress: ProgressFn | None = None) -> CheckResult:
         t0 = time.perf_counter()
         model.validate()
         _check_int64(model)
@@ -114,7 +114,7 @@ class ExplicitBackend(Backend):
                            seconds=time.perf_counter() - t0, stats={"states": explored})
 
     def _violations(self, model: Model, keys: np.ndarray, layer_of: np.ndarray, decode: Any,
-                    grid: InputGrid) -> Optional[tuple[int, int, int]]:
+                    grid: InputGrid) -> tuple[int, int, int] | None:
         """(layer, state key, input index) of the least (layer, key, input) violation, or None."""
         order = np.lexsort((keys, layer_of))
         keys, layer_of = keys[order], layer_of[order]

@@ -18,7 +18,7 @@ import tarfile
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from voxcegar.core import errors
 from voxcegar.core.hookspecs import hookimpl
@@ -39,7 +39,7 @@ def default_home() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "voxcegar"
 
 
-def installed_binary(home: Optional[Path] = None) -> Path:
+def installed_binary(home: Path | None = None) -> Path:
     """Where :func:`install_nusmv` puts the binary (it may not exist)."""
     return (home if home is not None else default_home()) / "bin" / "NuSMV"
 
@@ -49,8 +49,8 @@ def missing_tools() -> list[str]:
     return [t for t in TOOLS if shutil.which(t) is None]
 
 
-def _run(cmd: list[str], cwd: Path, timeout: float, env: Optional[dict[str, str]] = None,
-         log: Optional[Path] = None) -> None:
+def _run(cmd: list[str], cwd: Path, timeout: float, env: dict[str, str] | None = None,
+         log: Path | None = None) -> None:
     try:
         proc = subprocess.run(cmd, cwd=cwd, env=env, stdin=subprocess.DEVNULL,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -117,7 +117,7 @@ def _safe_extract(tar: Path, dest: Path) -> None:
             tf.extractall(dest)
 
 
-def install_nusmv(home: Optional[Path] = None, progress: Callable[[str], None] = print,
+def install_nusmv(home: Path | None = None, progress: Callable[[str], None] = print,
                   force: bool = False) -> Path:
     """Build NuSMV 2.5.4 and install it at ``<home>/bin/NuSMV``; return that path.
 

@@ -20,7 +20,7 @@ import subprocess
 import time
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, ClassVar, Optional
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -39,7 +39,7 @@ VERSION_RE = re.compile(r"This is (NuSMV|nuXmv) ([0-9][\w.\-]*)")
 
 
 @lru_cache(maxsize=32)
-def _version(path: str, mtime: float) -> tuple[bool, str]:
+def _version(path: str, mtime: float) -> tuple[bool, str]:  # noqa: ARG001  (mtime: in the cache key, so a rebuilt binary is probed again)
     try:
         proc = subprocess.run([path, "-h"], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, timeout=20, check=False)
@@ -72,11 +72,11 @@ class _SmvBackend(Backend):
     # ---------------------------------------------------------- discovery
 
     @classmethod
-    def install_location(cls) -> Optional[Path]:
+    def install_location(cls) -> Path | None:
         return None
 
     @classmethod
-    def find_binary(cls) -> tuple[Optional[str], str]:
+    def find_binary(cls) -> tuple[str | None, str]:
         """(path, how it was found) or (None, why not)."""
         env = os.environ.get(cls.env_var)
         if env:
@@ -114,12 +114,12 @@ class _SmvBackend(Backend):
     def commands(self, prop: str) -> list[str]:
         raise NotImplementedError
 
-    def proof_kind(self) -> Optional[Proof]:
+    def proof_kind(self) -> Proof | None:
         """The proof a ``true`` answer gives, or None when it gives none (bounded engines)."""
         raise NotImplementedError
 
-    def check(self, model: Model, *, timeout: Optional[float] = None,
-              progress: Optional[ProgressFn] = None) -> CheckResult:
+    def check(self, model: Model, *, timeout: float | None = None,
+              progress: ProgressFn | None = None) -> CheckResult:
         t0 = time.perf_counter()
         path, how = self.find_binary()
         if path is None:
@@ -195,7 +195,7 @@ class _SmvBackend(Backend):
         return CheckResult(Verdict.UNSAFE, self.name, trace=cut, seconds=time.perf_counter() - t0, stats=stats)
 
     @staticmethod
-    def _range_violation(model: Model, em: Emitted, step: dict[str, int]) -> Optional[str]:
+    def _range_violation(model: Model, em: Emitted, step: dict[str, int]) -> str | None:
         env = {k: np.int64(v) for k, v in step.items()}
         for _, (v, k) in em.range_checks.items():
             val = int(evaluate(model.next[v][k], env, model))
@@ -219,7 +219,7 @@ class NuSMVBackend(_SmvBackend):
     }
 
     @classmethod
-    def install_location(cls) -> Optional[Path]:
+    def install_location(cls) -> Path | None:
         return nusmv_install.installed_binary()
 
     @classmethod
@@ -231,7 +231,7 @@ class NuSMVBackend(_SmvBackend):
         pre = ["set dynamic_reorder 1"] if self.opts["reorder"] else []
         return [*pre, "go", f"check_invar -P {prop}"]
 
-    def proof_kind(self) -> Optional[Proof]:
+    def proof_kind(self) -> Proof | None:
         return Proof.BDD_FIXPOINT
 
 
@@ -263,7 +263,7 @@ class NuXmvBackend(_SmvBackend):
             return ["go", f"check_invar -P {prop}"]
         return ["go_bmc", f"check_invar_bmc -a een-sorensson -k {int(self.opts['bmc_length'])} -P {prop}"]
 
-    def proof_kind(self) -> Optional[Proof]:
+    def proof_kind(self) -> Proof | None:
         return {"ic3": Proof.IC3, "bdd": Proof.BDD_FIXPOINT}.get(self.opts["engine"])
 
 

@@ -38,7 +38,6 @@ import io
 import re
 import sys
 from dataclasses import dataclass, field
-from typing import Optional
 
 from voxcegar.core.model import (kind_of, ARITH_OPS, And, Binary, BoolType, Case, Const,
                                  Expr, Ite, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate,
@@ -65,7 +64,7 @@ class Emitted:
     invariants: dict[str, str]         # SMV property name -> IR invariant
     range_checks: dict[str, tuple[str, int]] = field(default_factory=dict)  # r_k -> (IR var, option)
     helpers: int = 0
-    model: Optional[Model] = None      # the model written: ``fit_model`` of the input (often the same)
+    model: Model | None = None      # the model written: ``fit_model`` of the input (often the same)
     offsets: dict[str, int] = field(default_factory=dict)  # IR name -> value written = value - offset
 
     @property
@@ -157,7 +156,7 @@ class _Emitter:
         assert op in ("->", "<->")
         return f"({self.as_(e.left, BOOL)} {op} {self.as_(e.right, BOOL)})"
 
-    def chain(self, e: "And | Or") -> str:
+    def chain(self, e: And | Or) -> str:
         sym = " & " if isinstance(e, And) else " | "
         args = list(e.args)
         if len(args) == 1:
@@ -258,7 +257,7 @@ def _type_text(t: object, state: bool = False) -> str:
     return f"{lo}..{hi}"
 
 
-def _assigns(em: "_Emitter", model: Model) -> tuple[list[str], dict[str, tuple[str, int]], list[tuple[str, str]]]:
+def _assigns(em: _Emitter, model: Model) -> tuple[list[str], dict[str, tuple[str, int]], list[tuple[str, str]]]:
     """(the ASSIGN lines, range check -> (variable, option), range check DEFINEs) of ``model``'s state."""
     assigns: list[str] = []
     range_checks: dict[str, tuple[str, int]] = {}

@@ -34,7 +34,6 @@ The rewrite is pure IR, so the tests check it with the reference evaluator.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
 
 from voxcegar.core.backend import ModelNotSupported
 from voxcegar.core.model import (kind_of, And, Binary, BoolType, Bounds, Case, Const, Expr,
@@ -81,7 +80,7 @@ class _Fitter:
         self.nb = self.b  # intervals of rewritten expressions (same model: same names, same types)
         self.kinds: dict[str, str] = {}
         self.deep: dict[int, tuple[Expr, bool]] = {}
-        self.def_cache: dict[tuple[str, Optional[int], Optional[int]], Expr] = {}
+        self.def_cache: dict[tuple[str, int | None, int | None], Expr] = {}
         self.keep_defines: dict[str, Expr] = {}
 
     # ---------------------------------------------------------- analysis
@@ -188,7 +187,7 @@ class _Fitter:
                     terms[i] = (self.shift(a, total * k), k)
                     total = 0
                     break
-        out: Optional[Expr] = None
+        out: Expr | None = None
         for a, k in terms:
             t = a if k == 1 else Neg(a) if k == -1 else Binary("*", Const(k), a)
             out = t if out is None else Binary("+", out, t)
@@ -271,7 +270,7 @@ class _Fitter:
             return self.sq(self.linear(e), 0, 0)
         return self.rw(e)
 
-    def sqh(self, e: Expr, L: Optional[int], H: Optional[int]) -> Expr:
+    def sqh(self, e: Expr, L: int | None, H: int | None) -> Expr:
         """A squash whose interval stays within ``[L - 1, H + 1]`` (an operand of a sum or product:
         an exact operand that fits can still make the result overflow)."""
         t = self.sq(e, L, H)
@@ -286,7 +285,7 @@ class _Fitter:
         return Case(tuple(conds), t)  # the clamp itself is a squash
 
     # over 80 lines: one rule per IR operator, each next to its argument; split, they would read apart
-    def sq(self, e: Expr, L: Optional[int], H: Optional[int]) -> Expr:
+    def sq(self, e: Expr, L: int | None, H: int | None) -> Expr:
         """A squash of integer ``e`` into ``[L, H]`` (None: that side unbounded) that fits.
 
         The contract: ``t = e`` where ``L <= e <= H``, ``t < L`` where ``e < L``, ``t > H`` where
@@ -432,11 +431,11 @@ def fit_model(model: Model) -> Fitted:
     defines.update(f.keep_defines)  # an integer define that does not fit is inlined where read
     out_model = Model(model.name, dict(f.m.state), dict(f.m.inputs), defines, init, nxt, invariants,
                       dict(model.meta))
-    _check(out_model, model)
+    _check(out_model)
     return Fitted(out_model, offsets)
 
 
-def _check(out: Model, orig: Model) -> None:
+def _check(out: Model) -> None:
     """Every node of the fitted model fits (the rewrite's own guarantee, checked)."""
     b = Bounds(out)
     stack: list[Expr] = (list(out.defines.values()) + list(out.invariants.values())

@@ -21,7 +21,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 from voxcegar.core.result import BackendError
 
@@ -34,12 +34,12 @@ TAIL_LINES = 30
 class RunOutput:
     stdout: str
     stderr: str
-    returncode: Optional[int]      # None when killed by us (timeout)
+    returncode: int | None      # None when killed by us (timeout)
     seconds: float
     peak_kb: int                   # peak resident set of the checker (VmHWM, KiB)
     timed_out: bool
     out_of_memory: bool
-    workdir: Optional[Path]        # kept directory, or None when removed
+    workdir: Path | None        # kept directory, or None when removed
 
     def tail(self, lines: int = TAIL_LINES) -> str:
         return tail(self.stdout, self.stderr, lines)
@@ -78,7 +78,7 @@ def _limit(memory_mb: int):  # pragma: no cover - runs in the child
 
 
 def run_checker(binary: str, model_text: str, commands: Sequence[str], *,
-                timeout: Optional[float] = None, keep_files: bool = False,
+                timeout: float | None = None, keep_files: bool = False,
                 memory_mb: int = 0) -> RunOutput:
     """Write the model and script into a temp dir, run the checker, collect its output.
 
@@ -144,7 +144,7 @@ def _hwm_kb(pid: int, binary: str) -> int:
     return 0
 
 
-def _wait(proc: subprocess.Popen, timeout: Optional[float], binary: str):
+def _wait(proc: subprocess.Popen, timeout: float | None, binary: str):
     """(wait status, rusage, peak KiB seen in /proc) of the child; status None on timeout.
 
     ``ru_maxrss`` from wait4 also counts the pre-exec copy of this (Python) process, so

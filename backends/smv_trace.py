@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from typing import Optional
 
 from voxcegar.core.model import BoolType, EnumType, IntType, Model
 from voxcegar.core.result import BackendError, Trace
@@ -51,7 +50,7 @@ class RawTrace:
     number: int
     states: list[dict[str, str]] = field(default_factory=list)
     inputs: list[dict[str, str]] = field(default_factory=list)  # inputs[j]: block leading into state j
-    loop_start: Optional[int] = None                            # index of the state a loop returns to
+    loop_start: int | None = None                            # index of the state a loop returns to
 
 
 @dataclass
@@ -61,20 +60,20 @@ class SmvResult:
     kind: str            # "invariant" or "specification"
     text: str            # the property as NuSMV echoed it (normalised: do not match on it)
     status: str
-    trace: Optional[RawTrace] = None
-    bound: Optional[int] = None
+    trace: RawTrace | None = None
+    bound: int | None = None
 
 
 def parse_output(text: str) -> tuple[list[SmvResult], dict[int, RawTrace]]:
     """All results in order (each ``false`` one with the trace printed after it), and every trace by number."""
     results: list[SmvResult] = []
     traces: dict[int, RawTrace] = {}
-    cur: Optional[RawTrace] = None
-    block: Optional[dict[str, str]] = None   # the valuation being filled
+    cur: RawTrace | None = None
+    block: dict[str, str] | None = None   # the valuation being filled
     carry_state: dict[str, str] = {}
     carry_input: dict[str, str] = {}
     pending_loop = False
-    owner: Optional[SmvResult] = None        # the false result waiting for its trace
+    owner: SmvResult | None = None        # the false result waiting for its trace
 
     def close() -> None:
         nonlocal cur, block

@@ -5,13 +5,13 @@ from __future__ import annotations
 import csv
 import io
 from pathlib import Path
-from typing import Callable, Iterable, Optional
+from collections.abc import Callable, Iterable
 
 from rich.console import Console
 from rich.table import Table
 
 
-def table(rows: list[dict], title: str, cols: list[str], headers: Optional[list[str]] = None) -> str:
+def table(rows: list[dict], title: str, cols: list[str], headers: list[str] | None = None) -> str:
     """``rows`` (dicts) as a text table of the columns ``cols`` (headed by ``headers``, default the keys)."""
     t = Table(title=title, title_justify="left")
     for h in headers or cols:
@@ -25,7 +25,7 @@ def table(rows: list[dict], title: str, cols: list[str], headers: Optional[list[
 
 def line(row: dict, cols: list[str], headers: list[str]) -> str:
     """One row as a progress line: ``header value`` pairs, empty values left out."""
-    return "  ".join(f"{h} {row[c]}" for c, h in zip(cols, headers) if row.get(c, "") != "")
+    return "  ".join(f"{h} {row[c]}" for c, h in zip(cols, headers, strict=True) if row.get(c, "") != "")
 
 
 # (series' fixed columns, e.g. table and scenario, its runs [(base, max), ...] in growing order)
@@ -33,7 +33,7 @@ Series = tuple[dict, list[tuple[int, int]]]
 
 
 def run_series(series: Iterable[Series], one: Callable[[dict, int, int], dict],
-               stop: Callable[[dict], Optional[str]], out_path: Path, fields: list[str],
+               stop: Callable[[dict], str | None], out_path: Path, fields: list[str],
                cols: list[str], headers: list[str], title: str) -> list[dict]:
     """Run every point of every series, write each row to CSV ``out_path`` as it comes, print it as
     a line, then the whole table. ``one(head, base, max)`` gives a run's columns; when ``stop(row)``
@@ -62,7 +62,7 @@ def run_series(series: Iterable[Series], one: Callable[[dict, int, int], dict],
 
 
 def paper_series(tables: list[str], quick: bool, extra: tuple[tuple[str, str], ...],
-                 extra_bases: "tuple[int, ...] | None" = None) -> list[tuple[str, str, list]]:
+                 extra_bases: tuple[int, ...] | None = None) -> list[tuple[str, str, list]]:
     """(table, scenario file, [(base, max), ...] in growing order) for the paper's tables I and II,
     plus rows at Max 64 and 128 for each (name, scenario) in ``extra`` that ``tables`` names: every
     Base up to Max, or only ``extra_bases`` (0 standing for Max itself, a direct run)."""

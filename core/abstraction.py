@@ -10,7 +10,8 @@ children one level finer, with values from the pyramid.
 
 from __future__ import annotations
 
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -147,7 +148,7 @@ class Abstraction:
             res[up] = r
         return values, res
 
-    def snapshot(self) -> "Snapshot":
+    def snapshot(self) -> Snapshot:
         """The current partition, cheaply: a copy of the split bitmaps (about max_res^3 / 7 bytes)."""
         return Snapshot(self, {r: m.copy() for r, m in self.refined.items()}, self.refinements)
 
@@ -180,7 +181,7 @@ class Snapshot:
 
     def __init__(self, abstraction: Abstraction, refined: dict[int, np.ndarray], refinements: int) -> None:
         self._a, self._refined, self.refinements = abstraction, refined, refinements
-        self._export: "tuple[np.ndarray, np.ndarray] | None" = None
+        self._export: tuple[np.ndarray, np.ndarray] | None = None
 
     def export(self) -> tuple[np.ndarray, np.ndarray]:
         if self._export is None:

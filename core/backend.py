@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import re
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar, Optional
+from typing import Any, ClassVar
 
 from .model import Model
 from .result import BackendError, CheckResult, ProgressFn
@@ -25,7 +25,7 @@ CAPABILITIES = (PROOF, SHORTEST, INPUTS, CHOICE)
 LOOP_NEEDS = frozenset({INPUTS, CHOICE})
 
 
-def missing_capabilities(backend: Any, needs: "frozenset[str] | set[str]") -> list[str]:
+def missing_capabilities(backend: Any, needs: frozenset[str] | set[str]) -> list[str]:
     """The capabilities in ``needs`` that ``backend`` (a class, or an instance with its options) lacks."""
     return sorted(set(needs) - set(backend.capabilities))
 
@@ -77,8 +77,8 @@ class Backend(ABC):
         return True, "built in"
 
     @abstractmethod
-    def check(self, model: Model, *, timeout: Optional[float] = None,
-              progress: Optional[ProgressFn] = None) -> CheckResult:
+    def check(self, model: Model, *, timeout: float | None = None,
+              progress: ProgressFn | None = None) -> CheckResult:
         """Check every invariant of ``model``. Never SAFE without a proof."""
 
 

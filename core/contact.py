@@ -18,7 +18,7 @@ The first contact along a step, the least ``t`` with ``f(t) <= r^2``, lies befor
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -48,7 +48,7 @@ def _sq_dist_at(a: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray, t:
     return np.sum(gap * gap, axis=-1)
 
 
-def segment_box_distance(a: "Sequence[float] | np.ndarray", b: "Sequence[float] | np.ndarray", lo: np.ndarray,
+def segment_box_distance(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, lo: np.ndarray,
                          hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least distance from the segment ``[a, b]`` to each closed box, and where along it.
 
@@ -86,7 +86,7 @@ def segment_box_distance(a: "Sequence[float] | np.ndarray", b: "Sequence[float] 
     return np.sqrt(f[rows, k]), cand[rows, k]
 
 
-def first_contact_t(a: "Sequence[float] | np.ndarray", b: "Sequence[float] | np.ndarray", lo: np.ndarray,
+def first_contact_t(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, lo: np.ndarray,
                     hi: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """For each box: the least t in [0, 1] where the segment comes within ``radius`` (up to
     FLOAT_TOL, see :func:`contact_reach`; NaN if never), and the least distance along the segment.
@@ -151,7 +151,7 @@ def solid_voxels_near(occupancy: np.ndarray, translate: np.ndarray, voxel_size: 
 
 
 def first_contact(centres: np.ndarray, spheres: Sequence[tuple[Sequence[float], float]], clearance: float,
-                  occupancy: np.ndarray, translate: np.ndarray, voxel_size: float) -> Optional[Contact]:
+                  occupancy: np.ndarray, translate: np.ndarray, voxel_size: float) -> Contact | None:
     """The first contact of a run whose pose points (k, 3) metres are ``centres``, or None.
 
     The run starts at ``centres[0]`` and moves straight to each next one. ``spheres`` are
@@ -164,7 +164,7 @@ def first_contact(centres: np.ndarray, spheres: Sequence[tuple[Sequence[float], 
     for k in range(len(centres)):
         a = centres[k - 1] if k > 0 else centres[0]
         b = centres[k]
-        best: Optional[tuple[float, float, int, tuple[int, int, int], float]] = None
+        best: tuple[float, float, int, tuple[int, int, int], float] | None = None
         for s, (offset, radius) in enumerate(spheres):
             reach = float(radius) + float(clearance)
             pa, pb = a + np.asarray(offset, float), b + np.asarray(offset, float)

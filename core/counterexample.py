@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +33,7 @@ class Counterexample:
     max_voxels: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))
     invariant: str = "no_collision"
     sphere: int = 0  # which of the gripper's spheres the probe belonged to
-    contact: Optional[Contact] = None
+    contact: Contact | None = None
 
     @property
     def length(self) -> int:
@@ -66,10 +66,10 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     cex.sphere = int(trace.steps[-1][sph]) if sph else 0
     cex.max_voxels = stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy)
     g = abstraction.grid
-    spheres = list(zip(stencil.offsets_m, stencil.radii))
+    spheres = list(zip(stencil.offsets_m, stencil.radii, strict=True))
     poses = [int(st["pose"]) for st in steps]
 
-    def contact_of(run: list[int]) -> Optional[Contact]:
+    def contact_of(run: list[int]) -> Contact | None:
         return first_contact(graph.positions[run], spheres, stencil.clearance, g.occupancy, g.translate,
                              g.voxel_size)
 
@@ -79,7 +79,7 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     if cex.contact is None:
         # the last pose's inflated sphere also covers half of each step out of it: every run through
         # the pose goes on along one of them, so a contact there is a real contact of a longer run
-        best: Optional[tuple[float, int, Contact]] = None
+        best: tuple[float, int, Contact] | None = None
         for q in graph.successors[cex.pose]:
             if q == cex.pose:
                 continue

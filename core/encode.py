@@ -32,7 +32,7 @@ class AbstractionView:
 
     abstraction: Abstraction
     envelope: np.ndarray  # (m, 3) int, unique Max-res voxels some pose may touch
-    _leaves: "list[Leaf] | None" = None
+    _leaves: list[Leaf] | None = None
 
     @property
     def max_res(self) -> int:
@@ -45,10 +45,10 @@ class AbstractionView:
         return self._leaves
 
 
-def box_condition(lo: "tuple[int, ...]", hi: "tuple[int, ...]") -> Expr:
+def box_condition(lo: tuple[int, ...], hi: tuple[int, ...]) -> Expr:
     """vx, vy, vz within the Max-res index box [lo, hi] (inclusive)."""
     parts = []
-    for v, a, b in zip((VX, VY, VZ), lo, hi):
+    for v, a, b in zip((VX, VY, VZ), lo, hi, strict=True):
         parts += [v.ge(int(a)), v.le(int(b))]
     return conj(parts)
 
@@ -78,7 +78,7 @@ class FlatEncoding(Encoding):
         branches = []
         for r, idx in a.leaves_by_level():
             vals = a.pyramid[r][idx[:, 0], idx[:, 1], idx[:, 2]]
-            for row, val in zip(idx, vals):
+            for row, val in zip(idx, vals, strict=True):
                 lo, hi = leaf_box(Leaf(r, tuple(row)), a.max_res)
                 branches.append((box_condition(lo, hi), Const(bool(val))))
         return Case(tuple(branches), FALSE)
@@ -118,7 +118,8 @@ class TableEncoding(Encoding):
             return FALSE
         lo, hi = env.min(axis=0), env.max(axis=0)
         n = hi - lo + 1
-        g = np.stack(np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(lo, hi)], indexing="ij"), -1).reshape(-1, 3)
+        axes = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
+        g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
         vals = view.abstraction.leaf_values_at(g).astype(np.int64)
         if not vals.any():
             return FALSE

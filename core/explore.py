@@ -13,7 +13,7 @@ deterministic tie-breaking promises.
 from __future__ import annotations
 
 import itertools
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -84,7 +84,7 @@ class InputGrid:
         self.names = names
         if names:
             mesh = np.meshgrid(*[domain_values(model.inputs[n]) for n in names], indexing="ij")
-            self.cols = {n: m.ravel() for n, m in zip(names, mesh)}
+            self.cols = {n: m.ravel() for n, m in zip(names, mesh, strict=True)}
             self.size = int(mesh[0].size)
         else:
             self.cols, self.size = {}, 1
@@ -117,7 +117,8 @@ class StateSpace:
     def initial_keys(self, model: Model) -> np.ndarray:
         """The sorted keys of the initial states (every combination of the init options)."""
         vals = initial_values(model)
-        cols = {v: np.array(c, dtype=np.int64) for v, c in zip(self.names, zip(*itertools.product(*vals)))}
+        combos = zip(*itertools.product(*vals), strict=True)  # one column per variable (every option list is non-empty)
+        cols = {v: np.array(c, dtype=np.int64) for v, c in zip(self.names, combos, strict=True)}
         return np.unique(self.encode(cols, int(np.prod([len(x) for x in vals]))))
 
 
@@ -140,13 +141,13 @@ def successors(model: Model, space: StateSpace, keys: np.ndarray, grid: InputGri
     succ, par, inp = [], [], []
     for combo in itertools.product(*per_var):
         ok = None
-        for i, (v, c) in enumerate(zip(space.names, combo)):
+        for i, (v, c) in enumerate(zip(space.names, combo, strict=True)):
             inside = (c >= space.lo[i]) & (c <= space.hi[i])
             if not inside.all():
                 if not drop_escapes:
                     raise ValueError(f"model {model.name}: next value of {v} leaves its range")
                 ok = inside if ok is None else ok & inside
-        cols = dict(zip(space.names, combo))
+        cols = dict(zip(space.names, combo, strict=True))
         p, q = pk, ik
         if ok is not None:
             cols = {v: c[ok] for v, c in cols.items()}
@@ -172,7 +173,7 @@ class Exploration:
         self.use_bitmap = space.total <= BITMAP_STATES
         self.visited_bits = np.zeros(space.total, dtype=bool) if self.use_bitmap else None
         self.visited_set: set[int] = set()
-        self.parent: Optional[dict[int, tuple[int, int]]] = {} if parents else None
+        self.parent: dict[int, tuple[int, int]] | None = {} if parents else None
         init_keys = space.initial_keys(model)
         self.layers: list[np.ndarray] = [init_keys]
         self._mark(init_keys)
@@ -206,7 +207,7 @@ class Exploration:
             return False
         self._mark(succ)
         if self.parent is not None:
-            for k, p, i in zip(succ.tolist(), par[first].tolist(), inp[first].tolist()):
+            for k, p, i in zip(succ.tolist(), par[first].tolist(), inp[first].tolist(), strict=True):
                 self.parent[k] = (p, i)
         self.explored += int(succ.size)
         self.layers.append(succ)

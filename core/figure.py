@@ -15,7 +15,7 @@ a run has base^3 + 7 * refinements leaves, a few hundred boxes at Max 128.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -87,7 +87,7 @@ def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
     labels = ["start", "middle", "final"] if len(picks) == 3 else ["start", "final"][-len(picks):] \
         if len(picks) == 2 else ["final"]
     extent = float(grid.scale)
-    for k, (si, label) in enumerate(zip(picks, labels)):
+    for k, (si, label) in enumerate(zip(picks, labels, strict=True)):
         refinements = snaps[si].refinements
         values, leaf_res = snaps[si].export()
         it = outcome.iterations[si] if si < len(outcome.iterations) else None
@@ -175,7 +175,7 @@ def _spheres(stencil: Any, pose: int) -> list[tuple[np.ndarray, float]]:
     return stencil.sphere_centres(pose)
 
 
-def _sphere(ax: Any, centre: np.ndarray, radius: float, colour: Optional[str] = "red") -> None:
+def _sphere(ax: Any, centre: np.ndarray, radius: float, colour: str | None = "red") -> None:
     u, v = np.mgrid[0:2 * np.pi:16j, 0:np.pi:9j]
     ax.plot_wireframe(centre[0] + radius * np.cos(u) * np.sin(v), centre[1] + radius * np.sin(u) * np.sin(v),
                       centre[2] + radius * np.cos(v), color=colour, linewidth=0.4, alpha=0.7, zorder=8)

@@ -25,7 +25,7 @@ So a SOLID Max voxel is touched at a pose iff it is within the inflated radius, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -83,8 +83,8 @@ class Stencil:
 
     @classmethod
     def build(cls, positions: np.ndarray, translate: np.ndarray, voxel_size: float, max_res: int,
-              spheres: "Spheres | float", inflation: "np.ndarray | float", clearance: float = 0.0,
-              q: int = SUBCELLS) -> "Stencil":
+              spheres: Spheres | float, inflation: np.ndarray | float, clearance: float = 0.0,
+              q: int = SUBCELLS) -> Stencil:
         """positions (P, 3) metres; translate (3,) metres; voxel_size metres (Max-res);
         spheres: [(offset (3,) metres, radius metres), ...], or one radius for a sphere at the pose;
         inflation: (P,) metres per pose (or one value for all), see ``PoseGraph.inflation``;
@@ -140,7 +140,7 @@ class Stencil:
                 if (s, p) in self.exact:
                     self.make_exact([(s, p)])
 
-    def make_exact(self, rows: "Sequence[tuple[int, int]]") -> None:
+    def make_exact(self, rows: Sequence[tuple[int, int]]) -> None:
         """Make rows (sphere, pose) exact: touched iff the inflated sphere meets the voxel (+ slack)."""
         r = self.probe_reach
         o = np.arange(-r, r + 1)
@@ -156,7 +156,7 @@ class Stencil:
             zhi = np.where(anyz, 2 * r - np.argmax(ok[:, :, ::-1], axis=2) - r, -r - 1)
             self.exact[(int(s), int(p))] = (zlo.astype(np.int64), zhi.astype(np.int64))
 
-    def copy(self) -> "Stencil":
+    def copy(self) -> Stencil:
         """An independent copy (the loop refines the motion on its own copy)."""
         import dataclasses
         return dataclasses.replace(self, centre=self.centre.copy(), centre_voxel=self.centre_voxel.copy(),
@@ -186,7 +186,7 @@ class Stencil:
         """(n, 3) int: the Max-res voxels (inside the grid) the robot may touch at ``pose``, unique."""
         return _unique_rows(self.touched_many(np.array([pose]))[1], self.max_res)
 
-    def touched_many(self, poses: np.ndarray, sphere: "int | None" = None) -> tuple[np.ndarray, np.ndarray]:
+    def touched_many(self, poses: np.ndarray, sphere: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """For poses (n,): (pose id per touched voxel (m,), Max-res voxel (m, 3)), inside the grid only.
 
         All spheres (voxels touched by two spheres appear twice), or only ``sphere``."""
@@ -231,8 +231,8 @@ class Stencil:
             out += [(s, int(pp)) for pp in np.unique(p[far]) if (s, int(pp)) not in self.exact]
         return out
 
-    def envelope(self, poses: "np.ndarray | None" = None, occupancy: "np.ndarray | None" = None,
-                 deadline: Optional[float] = None) -> np.ndarray:
+    def envelope(self, poses: np.ndarray | None = None, occupancy: np.ndarray | None = None,
+                 deadline: float | None = None) -> np.ndarray:
         """(m, 3) int: every Max-res voxel some pose (default: all) may touch, unique.
 
         With ``occupancy`` (the Max grid), rows where the looseness matters are made exact first.

@@ -24,7 +24,7 @@ import html
 import json
 import platform
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -89,11 +89,11 @@ def _box_mesh(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v.reshape(-1, 3).astype(np.float32), t.reshape(-1, 3).astype(np.int32)
 
 
-def _box_lines(lo: np.ndarray, hi: np.ndarray) -> list[Optional[list[float]]]:
+def _box_lines(lo: np.ndarray, hi: np.ndarray) -> list[list[float] | None]:
     """The 12 edges of one box as a polyline with gaps (None) for a Scatter3d."""
     c = [[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)]
     edges = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
-    out: list[Optional[list[float]]] = []
+    out: list[list[float] | None] = []
     for a, b in edges:
         out += [[float(x) for x in c[a]], [float(x) for x in c[b]], None]
     return out
@@ -246,7 +246,7 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
                                     color="#ff2020", opacity=1.0, flatshading=True, name="contacted voxel",
                                     showlegend=True, hoverinfo="skip"))
             static += 1
-        for s_i, (off, r) in enumerate(zip(offsets, radii)):
+        for s_i, (off, r) in enumerate(zip(offsets, radii, strict=True)):
             v, tri = _sphere_mesh(at - offsets[k["sphere"] if k else 0] + off, r)
             fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
                                     color="#ff7f0e", opacity=0.35, name="gripper at the contact",
@@ -295,7 +295,7 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
     n = len(fig.data)
     steps = [{"method": "restyle", "label": "none",
               "args": [{"visible": [True] * static + [False] * (n - static)}]}]
-    for g, lab in zip(groups, labels):
+    for g, lab in zip(groups, labels, strict=True):
         vis = [True] * static + [False] * (n - static)
         for i in g:
             vis[i] = True
@@ -429,7 +429,7 @@ try{var fig=FIGURE;
 """
 
 
-def render_html(report: dict[str, Any], problem: Any, outcome: Any, scenario_text: Optional[str] = None) -> str:
+def render_html(report: dict[str, Any], problem: Any, outcome: Any, scenario_text: str | None = None) -> str:
     """The whole page as a string."""
     from .report import meaning_notes, verdict_text, what_next
 
@@ -546,8 +546,8 @@ def render_html(report: dict[str, Any], problem: Any, outcome: Any, scenario_tex
     return page
 
 
-def write_html(report: dict[str, Any], problem: Any, outcome: Any, path: "str | Path",
-               scenario_text: Optional[str] = None) -> Path:
+def write_html(report: dict[str, Any], problem: Any, outcome: Any, path: str | Path,
+               scenario_text: str | None = None) -> Path:
     """Write the self-contained report page; returns the path."""
     path = Path(path)
     path.write_text(render_html(report, problem, outcome, scenario_text), encoding="utf-8")

@@ -11,7 +11,7 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 _BAD = re.compile("[^\u0009\u000a\u000d\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 
@@ -24,8 +24,8 @@ def _x(text: Any) -> str:
 class CaseResult:
     scenario: str                         # the scenario file as given
     code: int                             # the exit code this scenario alone would have
-    report: Optional[dict[str, Any]] = None
-    error: Optional[str] = None           # the one-line error when there is no report
+    report: dict[str, Any] | None = None
+    error: str | None = None           # the one-line error when there is no report
     seconds: float = 0.0
 
 
@@ -65,7 +65,7 @@ def to_xml(results: list[CaseResult], suite: str = "voxcegar verify") -> ET.Elem
     return root
 
 
-def write_junit(results: list[CaseResult], path: "str | Path") -> Path:
+def write_junit(results: list[CaseResult], path: str | Path) -> Path:
     root = to_xml(results)
     ET.indent(root)
     path = Path(path)

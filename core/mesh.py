@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import os
 from fractions import Fraction
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -279,7 +279,7 @@ def interior_voxels(tri: np.ndarray, resolution: int, occ: np.ndarray | None = N
             unsure = np.flatnonzero(zerr[t] >= 0.25)
             for r in unsure.tolist():
                 ws = [int(v) for v in wi[r]]
-                exact = sum(Fraction(a) * Fraction(float(b)) for a, b in zip(ws, z[t[r]])) / sum(ws)
+                exact = sum(Fraction(a) * Fraction(float(b)) for a, b in zip(ws, z[t[r]], strict=True)) / sum(ws)
                 m[r] = min(n, max(0, math.ceil(exact - Fraction(1, 2))))
             sign = np.sign(area[inside].astype(float)).astype(np.int8)
             held += 9 * len(m)

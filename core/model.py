@@ -24,7 +24,8 @@ from __future__ import annotations
 import functools
 import re
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Union
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class EnumType:
         return 0, len(self.values) - 1
 
 
-Type = Union[BoolType, IntType, EnumType]
+Type = BoolType | IntType | EnumType
 
 
 # ---------------------------------------------------------------- expressions
@@ -93,50 +94,50 @@ class Expr:
 
     __slots__ = ()
 
-    def __and__(self, other: "Expr") -> "Expr":
+    def __and__(self, other: Expr) -> Expr:
         return And((self, other))
 
-    def __or__(self, other: "Expr") -> "Expr":
+    def __or__(self, other: Expr) -> Expr:
         return Or((self, other))
 
-    def __invert__(self) -> "Expr":
+    def __invert__(self) -> Expr:
         return Not(self)
 
-    def __add__(self, other: "Expr | int") -> "Expr":
+    def __add__(self, other: Expr | int) -> Expr:
         return Binary("+", self, _lift(other))
 
-    def __sub__(self, other: "Expr | int") -> "Expr":
+    def __sub__(self, other: Expr | int) -> Expr:
         return Binary("-", self, _lift(other))
 
-    def __mul__(self, other: "Expr | int") -> "Expr":
+    def __mul__(self, other: Expr | int) -> Expr:
         return Binary("*", self, _lift(other))
 
-    def eq(self, other: "Expr | int") -> "Expr":
+    def eq(self, other: Expr | int) -> Expr:
         return Binary("=", self, _lift(other))
 
-    def ne(self, other: "Expr | int") -> "Expr":
+    def ne(self, other: Expr | int) -> Expr:
         return Binary("!=", self, _lift(other))
 
-    def lt(self, other: "Expr | int") -> "Expr":
+    def lt(self, other: Expr | int) -> Expr:
         return Binary("<", self, _lift(other))
 
-    def le(self, other: "Expr | int") -> "Expr":
+    def le(self, other: Expr | int) -> Expr:
         return Binary("<=", self, _lift(other))
 
-    def gt(self, other: "Expr | int") -> "Expr":
+    def gt(self, other: Expr | int) -> Expr:
         return Binary(">", self, _lift(other))
 
-    def ge(self, other: "Expr | int") -> "Expr":
+    def ge(self, other: Expr | int) -> Expr:
         return Binary(">=", self, _lift(other))
 
 
-def _lift(x: "Expr | int | bool") -> "Expr":
+def _lift(x: Expr | int | bool) -> Expr:
     return x if isinstance(x, Expr) else Const(x)
 
 
 @dataclass(frozen=True, eq=True)
 class Const(Expr):
-    value: Union[int, bool]
+    value: int | bool
 
 
 @dataclass(frozen=True, eq=True)
@@ -218,14 +219,14 @@ TRUE = Const(True)
 FALSE = Const(False)
 
 
-def conj(args: "list[Expr] | tuple[Expr, ...]") -> Expr:
+def conj(args: list[Expr] | tuple[Expr, ...]) -> Expr:
     args = tuple(a for a in args if a != TRUE)
     if any(a == FALSE for a in args):
         return FALSE
     return TRUE if not args else args[0] if len(args) == 1 else And(args)
 
 
-def disj(args: "list[Expr] | tuple[Expr, ...]") -> Expr:
+def disj(args: list[Expr] | tuple[Expr, ...]) -> Expr:
     args = tuple(a for a in args if a != FALSE)
     if any(a == TRUE for a in args):
         return TRUE
@@ -263,7 +264,7 @@ def free_names(e: Expr) -> set[str]:
     return out
 
 
-def reads(model: "Model", exprs: "list[Expr] | tuple[Expr, ...]") -> tuple[set[str], set[str]]:
+def reads(model: Model, exprs: list[Expr] | tuple[Expr, ...]) -> tuple[set[str], set[str]]:
     """(state variables and inputs, defines) that ``exprs`` read, through defines transitively."""
     variables: set[str] = set()
     defines: set[str] = set()
@@ -330,7 +331,7 @@ class Model:
         out += [e for opts in self.next.values() for e in opts]
         return out
 
-    def validate(self) -> "Model":
+    def validate(self) -> Model:
         """Check names, references and structure; raise ModelError. Returns self."""
         names = list(self.state) + list(self.inputs) + list(self.defines)
         if len(set(names)) != len(names):
@@ -373,8 +374,8 @@ def _truncdiv(a: Any, b: int) -> Any:
     return q * (np.sign(a) * (1 if b > 0 else -1))
 
 
-def evaluate(e: Expr, env: Mapping[str, Any], model: "Model | None" = None,
-             cache: "dict[str, Any] | None" = None) -> Any:
+def evaluate(e: Expr, env: Mapping[str, Any], model: Model | None = None,
+             cache: dict[str, Any] | None = None) -> Any:
     """Evaluate ``e`` on ``env`` (name -> scalar or numpy array, all broadcastable).
 
     Defines are resolved through ``model`` and memoised in ``cache``. Booleans are
@@ -655,7 +656,7 @@ def size_of(model: Model) -> int:
     return count
 
 
-def kind_of(e: Expr, model: "Model", cache: dict[str, str]) -> str:
+def kind_of(e: Expr, model: Model, cache: dict[str, str]) -> str:
     """"bool" or "int": what ``e`` evaluates to, through the model's defines (memoised in ``cache``)."""
     if isinstance(e, Const):
         return "bool" if isinstance(e.value, bool) else "int"

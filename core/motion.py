@@ -7,7 +7,7 @@ the refinement loop (only the environment changes).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -40,7 +40,7 @@ def sample_polyline(waypoints: np.ndarray, step: float) -> np.ndarray:
     """
     waypoints = np.asarray(waypoints, dtype=float)
     out = [waypoints[:1]]
-    for a, b in zip(waypoints[:-1], waypoints[1:]):
+    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
         length = float(np.linalg.norm(b - a))
         if length == 0.0:
             continue
@@ -90,14 +90,14 @@ class PoseGraph:
                 h[q] = max(h[q], half)
         return h
 
-    def edges_of(self, poses: "Sequence[int]") -> list[tuple[int, int]]:
+    def edges_of(self, poses: Sequence[int]) -> list[tuple[int, int]]:
         """The steps (p, q), p != q, into or out of any of ``poses``, each once, in id order."""
         want = set(int(p) for p in poses)
         out = {(p, q) for p, succ in enumerate(self.successors) for q in succ
                if q != p and (p in want or q in want)}
         return sorted(out)
 
-    def resample(self, parts: "Mapping[tuple[int, int], int | Sequence[float]]") -> list[int]:
+    def resample(self, parts: Mapping[tuple[int, int], int | Sequence[float]]) -> list[int]:
         """Motion refinement: cut steps (p, q) in place, each into ``parts[(p, q)]`` equal steps or at the
         given fractions (increasing, strictly between 0 and 1).
 
@@ -125,7 +125,7 @@ class PoseGraph:
         """Cut every step into or out of ``pose`` at its midpoint (its inflation halves)."""
         return self.resample({e: 2 for e in self.edges_of([pose])})
 
-    def copy(self) -> "PoseGraph":
+    def copy(self) -> PoseGraph:
         return PoseGraph(self.positions.copy(), self.segment_of.copy(), list(self.segment_names),
                          list(self.successors), self.start)
 
@@ -158,7 +158,7 @@ def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
         seg_of.append(np.full(len(poses), names.index(name)))
     positions = np.concatenate(pos)
     succ: list[tuple[int, ...]] = []
-    for name, poses in zip(order, pos):
+    for name, poses in zip(order, pos, strict=True):
         f, n = first[name], len(poses)
         for i in range(n - 1):
             succ.append((f + i + 1,))

@@ -19,7 +19,7 @@ import importlib
 import importlib.metadata
 import os
 import re
-from typing import Any, Optional
+from typing import Any
 
 import pluggy
 
@@ -41,7 +41,7 @@ KINDS = {"register_backends": "backend", "register_refiners": "strategy", "regis
 pm = pluggy.PluginManager("voxcegar")
 pm.add_hookspecs(hookspecs)
 _loaded = False
-_load_error: Optional["PluginError"] = None
+_load_error: PluginError | None = None
 _entry_points: list[str] = []             # plugin names this module loaded from entry points
 _origins: dict[Any, tuple[str, str, str]] = {}  # class -> (kind, name, plugin name), filled by _collect
 
@@ -105,7 +105,7 @@ def _entry_point_table() -> dict[str, list[tuple[Any, Any]]]:
     return table
 
 
-def _load_entry_points(wanted: Optional[list[str]]) -> None:
+def _load_entry_points(wanted: list[str] | None) -> None:
     import sys
 
     table = _entry_point_table()
@@ -262,7 +262,7 @@ def _pick(kind: str, table: dict[str, Any], name: str) -> Any:
     return table[name]
 
 
-def get_backend(name: str, requires: "frozenset[str] | set[str]" = frozenset()) -> Any:
+def get_backend(name: str, requires: frozenset[str] | set[str] = frozenset()) -> Any:
     """The Backend class ``name``; PluginError if unknown, not available here, or lacking a capability in
     ``requires`` (core/backend.py CAPABILITIES), as pySMT's factory filters solvers by logic."""
     from .backend import missing_capabilities

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 from .loop import Outcome, Problem, leaf_dict
 
@@ -14,7 +14,7 @@ REPORT_VERSION = 1
 def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: str, backend_detail: str,
                  base: int, max_res: int, refine: str, encoding: str, paper_mode: bool) -> dict[str, Any]:
     cex = outcome.counterexample
-    cex_d: Optional[dict[str, Any]] = None
+    cex_d: dict[str, Any] | None = None
     if cex is not None:
         a = outcome.abstraction
         real = outcome.real_voxel
@@ -31,7 +31,7 @@ def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: 
             "hit_leaf": leaf_dict(a, cex.leaf),
             "probe_voxel": list(cex.probe_voxel),
             "sphere": cex.sphere,
-            "contact": _contact_dict(outcome, cex),
+            "contact": _contact_dict(cex),
         }
     return {
         "report_version": REPORT_VERSION,
@@ -73,7 +73,7 @@ def unknown_report(*, name: str, scenario: str, reason: str, backend: str, backe
             "warnings": warnings}
 
 
-def _contact_dict(outcome: Outcome, cex: Any) -> Optional[dict[str, Any]]:
+def _contact_dict(cex: Any) -> dict[str, Any] | None:
     """Where the first contact is: the sphere centre, how far along the step, how deep."""
     c = cex.contact
     if c is None:
@@ -221,7 +221,7 @@ def verdict_text(report: dict[str, Any]) -> str:
             f"[{', '.join(f'{x:.3f}' for x in k['position'])}] m, {depth}")
 
 
-def what_next(report: dict[str, Any]) -> Optional[str]:
+def what_next(report: dict[str, Any]) -> str | None:
     """One line of advice on UNSAFE and UNKNOWN (None on SAFE)."""
     v = report["verdict"]
     if v == "unsafe":

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -19,13 +20,13 @@ from . import errors
 from .model import Model, evaluate
 
 
-class Verdict(str, enum.Enum):
+class Verdict(str, enum.Enum):  # noqa: UP042  (StrEnum would change str()/format() of verdicts that callers print)
     SAFE = "safe"
     UNSAFE = "unsafe"
     UNKNOWN = "unknown"
 
 
-class Proof(str, enum.Enum):
+class Proof(str, enum.Enum):  # noqa: UP042  (as Verdict)
     """How a SAFE verdict was established."""
 
     COMPLETE = "complete"          # exhaustive explicit search of the reachable states
@@ -51,9 +52,9 @@ class Trace:
 class CheckResult:
     verdict: Verdict
     backend: str
-    proof: Optional[Proof] = None       # set iff SAFE
-    reason: Optional[str] = None        # set iff UNKNOWN
-    trace: Optional[Trace] = None       # set iff UNSAFE
+    proof: Proof | None = None       # set iff SAFE
+    reason: str | None = None        # set iff UNKNOWN
+    trace: Trace | None = None       # set iff UNSAFE
     seconds: float = 0.0
     stats: dict[str, Any] = field(default_factory=dict)
 

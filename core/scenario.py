@@ -254,7 +254,7 @@ def load_scenario(path: str | Path) -> Scenario:
     warnings: list[str] = []
     name = c.string(doc["name"], "name", nonempty=True) if "name" in doc else p.stem
 
-    environment = _environment(c, c.required(doc, "", "environment"), p.parent, warnings)
+    environment = _environment(c, c.required(doc, "", "environment"), p.parent)
 
     spheres, clearance = _robot(c, c.required(doc, "", "robot"))
     radius = max(r for _, r in spheres)
@@ -300,7 +300,7 @@ def _spheres(c: _Checker, robot: dict) -> list[tuple[tuple[float, float, float],
     return out
 
 
-def _environment(c: _Checker, value: Any, base_dir: Path, warnings: list[str]) -> Environment:
+def _environment(c: _Checker, value: Any, base_dir: Path) -> Environment:
     """[environment]: one source (the single form, keys of that source) or ``[[environment.part]]`` tables.
 
     The sources and their keys come from the ``register_sources`` plugins (core/sources); each source

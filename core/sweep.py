@@ -34,7 +34,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Optional
+from typing import Any
+from collections.abc import Callable, Iterable
 
 from .errors import VoxcegarError
 from .figure import PLAIN, display_name  # names as data in matplotlib: no mathtext, no TeX, one line
@@ -62,12 +63,12 @@ class Cell:
     base: int
     max: int
     timeout: float          # seconds for the refinement loop
-    encoding: Optional[str] = None  # None: the backend's preferred encoding
+    encoding: str | None = None  # None: the backend's preferred encoding
     paper_mode: bool = False
 
 
 def cells_for(scenario: str | Path, bases: Iterable[int], maxes: Iterable[int], backends: Iterable[str],
-              refines: Iterable[str], timeout: float, encoding: Optional[str] = None,
+              refines: Iterable[str], timeout: float, encoding: str | None = None,
               paper_mode: bool = False) -> list[Cell]:
     """Every valid (base <= max) cell, per backend and strategy, largest Max first (the long runs start early)."""
     path = str(Path(scenario).resolve())
@@ -146,8 +147,8 @@ def _kill_group(proc: subprocess.Popen) -> None:
 
 # ------------------------------------------------------------------ many cells
 
-def run_sweep(cells: list[Cell], *, jobs: int = 1, scheduler: Optional[str] = None, grace: float = DEFAULT_GRACE,
-              progress: Optional[Callable[[int, int, dict], None]] = None,
+def run_sweep(cells: list[Cell], *, jobs: int = 1, scheduler: str | None = None, grace: float = DEFAULT_GRACE,
+              progress: Callable[[int, int, dict], None] | None = None,
               connect_timeout: float = 30.0) -> list[dict[str, Any]]:
     """Run every cell (each in its own process) and return the rows in the order of ``cells``.
 
@@ -157,8 +158,8 @@ def run_sweep(cells: list[Cell], *, jobs: int = 1, scheduler: Optional[str] = No
     """
     if jobs < 1:
         raise SweepError(f"--jobs = {jobs}: must be at least 1")
-    say = progress or (lambda done, total, row: None)
-    rows: list[Optional[dict]] = [None] * len(cells)
+    say = progress or (lambda *_: None)
+    rows: list[dict | None] = [None] * len(cells)
     if scheduler:
         _run_dask(cells, scheduler, grace, rows, say, connect_timeout)
     else:
@@ -213,7 +214,7 @@ def fmt_seconds(s: Any) -> str:
     return f"~{s / 86400:.1f} d"
 
 
-def cell_text(row: Optional[dict]) -> str:
+def cell_text(row: dict | None) -> str:
     if row is None:
         return "-"
     if row["status"] == "timeout":
@@ -352,7 +353,7 @@ def _hatch(j: int, i: int) -> Any:
     return Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor="black", edgecolor="white", hatch="//", linewidth=0)
 
 
-def _main(argv: Optional[list[str]] = None) -> int:
+def _main(argv: list[str] | None = None) -> int:
     """``python -m voxcegar.core.sweep --cell JSON``: run one cell, print its row as the last line (JSON)."""
     import argparse
 

@@ -16,7 +16,7 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 #: the machine notes' flags: no sandbox (root), no GPU, nothing that phones home
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -24,7 +24,7 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
          "--host-resolver-rules=MAP * ~NOTFOUND", "--disable-extensions", "--mute-audio"]
 
 
-def chromium() -> Optional[str]:
+def chromium() -> str | None:
     for name in ("chromium", "chromium-browser"):
         p = shutil.which(name)
         if p:
@@ -67,7 +67,7 @@ class Browser:
         self.events: list[dict[str, Any]] = []
 
     # -- protocol
-    def _send(self, method: str, params: Optional[dict] = None, session: Optional[str] = None) -> int:
+    def _send(self, method: str, params: dict | None = None, session: str | None = None) -> int:
         self._id += 1
         msg: dict[str, Any] = {"id": self._id, "method": method, "params": params or {}}
         if session:
@@ -90,8 +90,8 @@ class Browser:
         msg, _, self._buf = self._buf.partition(b"\0")
         return json.loads(msg)
 
-    def call(self, method: str, params: Optional[dict] = None, session: Optional[str] = None,
-             timeout: Optional[float] = None) -> dict[str, Any]:
+    def call(self, method: str, params: dict | None = None, session: str | None = None,
+             timeout: float | None = None) -> dict[str, Any]:
         i = self._send(method, params, session)
         deadline = time.monotonic() + (timeout or self.timeout)
         while True:
@@ -113,7 +113,7 @@ class Browser:
                 raise
 
     # -- one page
-    def open(self, path: "str | Path", width: int = 1280, height: int = 900, wait: float = 30.0) -> "Page":
+    def open(self, path: str | Path, width: int = 1280, height: int = 900, wait: float = 30.0) -> Page:
         url = Path(path).resolve().as_uri()
         target = self.call("Target.createTarget", {"url": "about:blank"})["targetId"]
         session = self.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
@@ -155,7 +155,7 @@ class Browser:
                     pass
             shutil.rmtree(self.profile, ignore_errors=True)
 
-    def __enter__(self) -> "Browser":
+    def __enter__(self) -> Browser:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -174,7 +174,7 @@ class Page:
             raise BrowserError(f"{expr}: {r['exceptionDetails'].get('text')}")
         return r["result"].get("value")
 
-    def screenshot(self, path: "str | Path") -> Path:
+    def screenshot(self, path: str | Path) -> Path:
         data = self.b.call("Page.captureScreenshot", {"format": "png"}, session=self.session)["data"]
         path = Path(path)
         path.write_bytes(base64.b64decode(data))

@@ -53,6 +53,7 @@ import math
 import os
 import tempfile
 from collections import deque
+from itertools import pairwise
 from dataclasses import dataclass, field
 from fractions import Fraction as Q
 from pathlib import Path
@@ -180,7 +181,7 @@ def piece_min_sq_float(a, b, lo, hi) -> tuple[np.ndarray, np.ndarray]:
 def piece_min_sq_exact(a, b, lo, hi) -> Q:
     """Exact minimum over t in [0, 1] of the squared distance from a + t (b - a) to the box [lo, hi]."""
     a = [Q(x) for x in a]
-    d = [Q(y) - x for x, y in zip(a, b)]
+    d = [Q(y) - x for x, y in zip(a, b, strict=True)]
     lo = [Q(x) for x in lo]
     hi = [Q(x) for x in hi]
     ts = {Q(0), Q(1)}
@@ -201,7 +202,7 @@ def piece_min_sq_exact(a, b, lo, hi) -> Q:
         return s
 
     best = f(Q(0))
-    for t0, t1 in zip(ts, ts[1:]):
+    for t0, t1 in pairwise(ts):
         tm = (t0 + t1) / 2
         A = B = Q(0)
         for ax in range(3):
@@ -397,7 +398,7 @@ def _v(p) -> str:
 
 def _legs(wps) -> list:
     w = [np.asarray(p, float) for p in wps]
-    return list(zip(w, w[1:]))
+    return list(pairwise(w))
 
 
 @dataclass
@@ -547,7 +548,7 @@ def cex_path(scene: Scene, steps) -> tuple[list, list[str]]:
         if locs[0][0] != scene.start or np.linalg.norm(np.asarray(steps[0]["position"]) - w0) > TOL_REPORT:
             probs.append(f"the counterexample does not start at the start pose {w0.tolist()} of {scene.start!r}")
     pieces = []
-    for (na, sa), (nb, sb) in zip(locs, locs[1:]):
+    for (na, sa), (nb, sb) in pairwise(locs):
         La = _length(segs[na])
         if na == nb and sb >= sa - TOL_REPORT:
             pieces.append(_sub(segs[na], sa, max(sa, sb)))
@@ -597,7 +598,7 @@ def check_contact(scene: Scene, truth: Truth, rep: dict, fields: list | None = N
     else:
         lo, hi = truth.box_exact(idx)
         box = vx.get("box")
-        if box is None or max(abs(float(x) - float(y)) for x, y in zip(box[0] + box[1], lo + hi)) > TOL_REPORT:
+        if box is None or max(abs(float(x) - float(y)) for x, y in zip(box[0] + box[1], lo + hi, strict=True)) > TOL_REPORT:
             probs.append(f"voxel box {box} is not the box of voxel {idx} ({[float(x) for x in lo]} .. "
                          f"{[float(x) for x in hi]})")
         d = point_box_dist(P.tolist(), lo, hi)
@@ -643,7 +644,7 @@ def check_contact(scene: Scene, truth: Truth, rep: dict, fields: list | None = N
     last = pieces[-1]
     # distance from the pose at contact to the last piece, and its arc position along it
     s_acc, best = 0.0, (math.inf, 0.0)
-    for a, b in zip(last, last[1:]):
+    for a, b in pairwise(last):
         dv = b - a
         L = float(np.linalg.norm(dv))
         t = 0.0 if L == 0 else float(np.clip(np.dot(Q_ - a, dv) / (L * L), 0, 1))
@@ -670,7 +671,7 @@ def check_contact(scene: Scene, truth: Truth, rep: dict, fields: list | None = N
     vox = truth.boxes_float()
     for pi, piece in enumerate(pieces):
         acc = 0.0
-        for a, b in zip(piece, piece[1:]):
+        for a, b in pairwise(piece):
             L = float(np.linalg.norm(b - a))
             for sj, (o2, r2) in enumerate(scene.spheres):
                 o2 = np.asarray(o2, float)
@@ -777,8 +778,7 @@ def _random_boxes(rng, bmin, size, h, k, q, flat_ok=True):
     return out
 
 
-def generate(rng: np.random.Generator, i: int, *, max_res=(4, 8, 16, 32), kinds=("boxes", "npy", "binvox", "mesh"),
-             clearance_p=0.25) -> Scene:
+def generate(rng: np.random.Generator, i: int, *, max_res=(4, 8, 16, 32), kinds=("boxes", "npy", "binvox", "mesh")) -> Scene:
     """One random scene (deterministic in rng). Obstacles, spheres, branches, grazing waypoints."""
     R = int(rng.choice(max_res))
     kind = str(rng.choice(list(kinds)))
@@ -794,9 +794,9 @@ def generate(rng: np.random.Generator, i: int, *, max_res=(4, 8, 16, 32), kinds=
         nb = int(rng.integers(1, 5))
         boxes = _random_boxes(rng, bmin, size, h, nb, q, flat_ok=(kind == "boxes"))
         if kind == "mesh":
-            boxes = [(lo, [max(u, l + q) for l, u in zip(lo, hi)]) for lo, hi in boxes]
-            boxes = [(lo, [min(u, b + size) for u, b in zip(hi, bmin)]) for lo, hi in boxes]
-            boxes = [(lo, hi) for lo, hi in boxes if all(u > l for l, u in zip(lo, hi))] or \
+            boxes = [(lo, [max(u, l + q) for l, u in zip(lo, hi, strict=True)]) for lo, hi in boxes]
+            boxes = [(lo, [min(u, b + size) for u, b in zip(hi, bmin, strict=True)]) for lo, hi in boxes]
+            boxes = [(lo, hi) for lo, hi in boxes if all(u > l for l, u in zip(lo, hi, strict=True))] or \
                     [([bmin[a] + size / 2 for a in range(3)], [bmin[a] + size / 2 + h for a in range(3)])]
         if kind == "mesh":  # STL stores float32: the truth is the box the file holds
             boxes = [(np.float32(lo).astype(float).tolist(), np.float32(hi).astype(float).tolist())
@@ -822,7 +822,7 @@ def generate(rng: np.random.Generator, i: int, *, max_res=(4, 8, 16, 32), kinds=
         arr = rng.random(shape) < float(rng.choice([0.01, 0.03, 0.1]))
         for _ in range(int(rng.integers(0, 3))):  # a block
             a0 = [int(rng.integers(0, s)) for s in shape]
-            a1 = [min(s, x + int(rng.integers(1, max(2, s // 3)))) for x, s in zip(a0, shape)]
+            a1 = [min(s, x + int(rng.integers(1, max(2, s // 3)))) for x, s in zip(a0, shape, strict=True)]
             arr[a0[0]:a1[0], a0[1]:a1[1], a0[2]:a1[2]] = True
         if not arr.any():
             arr[tuple(s // 2 for s in shape)] = True
@@ -952,7 +952,7 @@ def _motion(rng, sc: Scene, truth: Truth, bmin, size):
     else:
         # default order needs continuity: chain them
         names = list(segs)
-        for a, b in zip(names, names[1:]):
+        for a, b in pairwise(names):
             segs[b][0] = list(segs[a][-1])
     sc.segments = segs
     sc.next = nxt

@@ -107,7 +107,7 @@ def test_unknown_option_names_the_known_ones():
 def test_every_declared_option_converts_its_default_and_its_default_as_text():
     from voxcegar.core import plugins
     for cls in plugins.backends().values():
-        for k, (typ, default, _) in cls.options.items():
+        for k, (_typ, default, _) in cls.options.items():
             assert cls.parse_options({k: default}) == {k: default}, (cls.name, k)
             text = str(default).lower() if isinstance(default, bool) else str(default)
             assert cls.parse_options({k: text}) == {k: default}, (cls.name, k)
@@ -129,7 +129,7 @@ def test_cli_bad_option_value_is_exit_4_one_line(option, needle):
     assert "Traceback" not in p.stderr and p.stdout == ""
 
 
-def test_cli_bad_bool_for_nusmv_is_exit_4(tmp_path):
+def test_cli_bad_bool_for_nusmv_is_exit_4():
     require_backend("nusmv")
     p = cli("verify", PP / "collision.toml", "--backend", "nusmv", "-o", "reorder=perhaps", "--quiet")
     assert p.returncode == 4 and "reorder = 'perhaps': expected a boolean" in p.stderr.strip().splitlines()[-1]

@@ -149,7 +149,7 @@ def test_lookup_out_of_range_gives_the_default():
                                   {"threshold": False, "search": "doubling"}],
                          ids=["default", "induction-only", "doubling", "doubling-induction-only"])
 @pytest.mark.parametrize("name,build,verdict,length", CORPUS, ids=[c[0] for c in CORPUS])
-def test_corpus_under_every_engine_setting(opts, name, build, verdict, length):
+def test_corpus_under_every_engine_setting(opts, name, build, verdict, length):  # noqa: ARG001  (CORPUS rows)
     model = build().validate()
     res = BmcBackend(**opts).check(model, timeout=60)
     assert res.verdict is verdict, res.reason
@@ -182,7 +182,7 @@ def test_counter_safe_is_one_inductive():
 
 @pytest.mark.parametrize("max_depth", range(0, 12))
 @pytest.mark.parametrize("name,build,verdict,length", SAFE_CORPUS, ids=[c[0] for c in SAFE_CORPUS])
-def test_a_bounded_search_is_never_safe(name, build, verdict, length, max_depth):
+def test_a_bounded_search_is_never_safe(name, build, verdict, length, max_depth):  # noqa: ARG001  (CORPUS rows)
     res = BmcBackend(induction=False, threshold=False, max_depth=max_depth).check(build())
     assert res.verdict is Verdict.UNKNOWN
     assert f"depth limit {max_depth}" in res.reason and res.stats["depth"] == max_depth
@@ -237,7 +237,7 @@ def test_shortest_counterexample_through_a_choice_and_inputs():
 
 @pytest.mark.parametrize("solver", ["z3", "cvc5"])
 @pytest.mark.parametrize("name,build,verdict,length", CORPUS, ids=[c[0] for c in CORPUS])
-def test_corpus_with_each_solver(solver, name, build, verdict, length):
+def test_corpus_with_each_solver(solver, name, build, verdict, length):  # noqa: ARG001  (CORPUS rows)
     _need(solver)
     res = BmcBackend(solver=solver, threshold=False).check(build().validate(), timeout=60)
     assert res.verdict is verdict, res.reason
@@ -358,7 +358,7 @@ def _probe_model(seed: int, poses: int = 160, boxes: int = 25) -> Model:
     defines["reach"] = (Var("gx") + Var("gy") + Var("gz")).le(9)
     V = [Var("vx"), Var("vy"), Var("vz")]
     los = rng.integers(0, 40, size=(boxes, 3))
-    defines["solid"] = disj([conj([c for v, lo in zip(V, row) for c in (v.ge(int(lo)), v.le(int(lo) + 1))])
+    defines["solid"] = disj([conj([c for v, lo in zip(V, row, strict=True) for c in (v.ge(int(lo)), v.le(int(lo) + 1))])
                              for row in los])
     mid = poses // 2
     opts = (Case(((pose.eq(poses - 1), Const(poses - 1)), (pose.eq(mid), Const(mid + 1))), pose + 1),

@@ -40,7 +40,7 @@ def test_verify_collision_unsafe_with_json(tmp_path):
     assert c["length"] == len(c["steps"]) and c["voxel"]["resolution"] == 128
     assert set(c["steps"][0]) == {"pose", "segment", "position"}
     lo, hi = c["voxel"]["box"]
-    assert all(h > l for l, h in zip(lo, hi))
+    assert all(h > l for l, h in zip(lo, hi, strict=True))
     assert r["refinements"] == sum(len(it["refined"]) for it in r["iterations"])
     assert len(r["iterations"]) == r["refinements"] + 1
 

@@ -61,7 +61,7 @@ def test_several_scenarios_need_stem_and_matching_glob(tmp_path):
     assert p.returncode == 3 and "no scenario file matches" in p.stderr
 
 
-def test_format_json_on_stdout(tmp_path):
+def test_format_json_on_stdout():
     p = cli("verify", PP / "safe.toml", "--max", 32, "--format", "json")
     assert p.returncode == 0
     r = json.loads(p.stdout)

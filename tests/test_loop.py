@@ -75,7 +75,7 @@ class AllSolid(Encoding):
     """Lies: every probed voxel is SOLID, whatever the abstraction says."""
     name = "all-solid-test"
 
-    def solid(self, view):
+    def solid(self, view):  # noqa: ARG002  (signature fixed by Encoding.solid)
         return TRUE
 
 
@@ -86,14 +86,14 @@ class Fixed(Refiner):
     def __init__(self, plan):
         self.fixed = plan
 
-    def plan(self, ctx):
+    def plan(self, ctx):  # noqa: ARG002  (signature fixed by Refiner.plan)
         return self.fixed
 
 
 class Raising(Refiner):
     name = "raising-test"
 
-    def plan(self, ctx):
+    def plan(self, ctx):  # noqa: ARG002  (signature fixed by Refiner.plan)
         raise ZeroDivisionError("boom in plan")
 
 
@@ -168,7 +168,7 @@ def test_a_trace_that_does_not_replay_is_unknown(wall):
         def availability(cls):
             return True, "test"
 
-        def check(self, model, *, timeout=None, progress=None):
+        def check(self, model, *, timeout=None, progress=None):  # noqa: ARG002  (signature fixed by Backend.check)
             step = {n: 0 for n in list(model.state) + list(model.inputs)}
             step["pose"] = 3  # the initial pose is 0
             return CheckResult(Verdict.UNSAFE, self.name, trace=Trace([step], "no_collision"))
@@ -249,7 +249,7 @@ def test_a_backend_lacking_what_the_model_needs_fails_at_selection(wall):
         name = "no-inputs-test"
         capabilities = frozenset({"proof", "choice"})
 
-        def check(self, model, *, timeout=None, progress=None):
+        def check(self, model, *, timeout=None, progress=None):  # noqa: ARG002  (signature fixed by Backend.check)
             raise AssertionError("never called")
 
     with pytest.raises(plugins.PluginError, match="'no-inputs-test' cannot check the collision model: it lacks inputs"):

@@ -140,7 +140,8 @@ def test_axis_aligned_cube_is_exact_and_inclusive_on_boundaries(tm, tmp_path):
 
 # --- units and the real files --------------------------------------------------------------------
 
-def test_tray_in_millimetres_is_a_14_inch_plate(tm, meshes):
+@pytest.mark.usefixtures("tm")
+def test_tray_in_millimetres_is_a_14_inch_plate(meshes):
     # 1002_tray_bottom.STL (ASCII, mm): bounding box [0, 0, -355.6] .. [355.6, 3.175, 0] mm, i.e. in metres a
     # 0.3556 m (14 in) square plate 3.175 mm (1/8 in) thick in the x-z plane: a plausible fixture
     grid, notes = voxelize_mesh(meshes / "1002_tray_bottom.STL", "mm", 128)
@@ -159,7 +160,8 @@ def test_tray_in_millimetres_is_a_14_inch_plate(tm, meshes):
 
 
 @pytest.mark.parametrize("name", MESHES)
-def test_real_meshes_load(tm, meshes, name):
+@pytest.mark.usefixtures("tm")
+def test_real_meshes_load(meshes, name):
     grid, notes = voxelize_mesh(meshes / name, "mm", 32)
     assert grid.resolution == 32 and grid.solid > 0
     assert any(("watertight: interior filled" in n) != (name == "teapot.stl") for n in notes)
@@ -212,7 +214,8 @@ def test_watertight_box_fills_to_its_volume(tm, meshes):
     assert abs(centres.sum() * vs ** 3 - V) <= A * vs / 2
 
 
-def test_open_mesh_is_not_filled(tm, meshes):
+@pytest.mark.usefixtures("tm")
+def test_open_mesh_is_not_filled(meshes):
     grid, notes = voxelize_mesh(meshes / "teapot.stl", "mm", 64)
     assert any("not watertight" in n for n in notes)
     assert grid.solid == voxelize_mesh(meshes / "teapot.stl", "mm", 64, fill=False)[0].solid
@@ -228,7 +231,8 @@ def grid_error(*args, **kw) -> str:
     return msg
 
 
-def test_errors_are_one_line_naming_the_file(tm, tmp_path, meshes):
+@pytest.mark.usefixtures("tm")
+def test_errors_are_one_line_naming_the_file(tmp_path, meshes):
     bad = tmp_path / "bad.stl"
     bad.write_bytes(b"\x00garbage" * 3)
     assert "cannot read as a mesh" in grid_error(bad, "m", 8) or "empty mesh" in grid_error(bad, "m", 8)
@@ -321,7 +325,8 @@ def test_mesh_keys_are_strict(tmp_path, env, key, value, match):
     assert re.search(match, msg), msg
 
 
-def test_load_grid_dispatches_to_the_mesh(tm, tmp_path, meshes):
+@pytest.mark.usefixtures("tm")
+def test_load_grid_dispatches_to_the_mesh(tmp_path, meshes):
     env = f'mesh = "{meshes / "featuretype.STL"}"\nunits = "cm"\nresolution = 16'
     grid, notes = load_grid(load_scenario(write_scenario(tmp_path, env)).environment)
     assert grid.resolution == 16 and grid.scale == pytest.approx(0.05 * 16 / 14)
@@ -353,7 +358,8 @@ BOX_ENV = 'mesh = "{path}"\nresolution = 32\nbounds = {{min = [-1.0, 0.0, 2.5], 
     ("[2.9, 0.9, 3.0]", "[2.9, 0.9, 9.0]", "SAFE", 0),  # the same, 0.9 m beside the box
     ("[2.9, 4.09, 5.5]", "[2.9, 4.09, 7.0]", "SAFE", 0),  # inside the hollow: the fill keeps it free
 ])
-def test_verify_a_mesh_scenario(tm, tmp_path, meshes, a, b, verdict, code):
+@pytest.mark.usefixtures("tm")
+def test_verify_a_mesh_scenario(tmp_path, meshes, a, b, verdict, code):
     f = write_scenario(tmp_path, BOX_ENV.format(path=meshes / "box.STL"), a=a, b=b, radius=0.1, step=0.05)
     out = tmp_path / "r.json"
     p = cli("verify", f, "--backend", "explicit", "--base", 4, "--quiet", "--json", out)
@@ -363,7 +369,8 @@ def test_verify_a_mesh_scenario(tm, tmp_path, meshes, a, b, verdict, code):
     assert r["max"] == 32 and any("watertight: interior filled" in n for n in r["notes"])
 
 
-def test_cli_errors_are_one_line_exit_3(tm, tmp_path, meshes):
+@pytest.mark.usefixtures("tm")
+def test_cli_errors_are_one_line_exit_3(tmp_path, meshes):
     box = meshes / "box.STL"
     msg = one_line_error(cli("verify", write_scenario(tmp_path, BOX_ENV.format(path=box) + '\nunits = "yd"')))
     assert "environment.units = 'yd'" in msg
@@ -401,7 +408,8 @@ def test_overlapping_closed_bodies_fill_their_overlap(tmp_path):
     assert grid.occupancy[tuple(c)], "the centre of the overlap must be SOLID"
 
 
-def test_open_mesh_warning_reaches_the_user(tm, tmp_path, meshes):
+@pytest.mark.usefixtures("tm")
+def test_open_mesh_warning_reaches_the_user(tmp_path, meshes):
     """A mesh whose inside cannot be filled is a warning on stderr (and an error under --strict)."""
     env = f'mesh = "{meshes / "teapot.stl"}"\nunits = "mm"\nresolution = 16'
     f = write_scenario(tmp_path, env)

@@ -52,7 +52,7 @@ def test_reader_matches_pyoctomap_leaf_for_leaf(geb):
     tree = read_bt(geb)
     centre = ((tree.lo - 32768) + tree.size[:, None] / 2) * tree.res
     ours = {(round(x / 0.04), round(y / 0.04), round(z / 0.04), round(s * 0.08 / 0.04), bool(o))
-            for (x, y, z), s, o in zip(centre.tolist(), tree.size.tolist(), tree.occupied.tolist())}
+            for (x, y, z), s, o in zip(centre.tolist(), tree.size.tolist(), tree.occupied.tolist(), strict=True)}
     assert len(ref) == 428144
     assert ours == ref
 

@@ -62,7 +62,7 @@ def _ours(tree) -> set:
     return {(round(x / (RES / 2)), round(y / (RES / 2)), round(z / (RES / 2)), round(s * RES / (RES / 2)), bool(o),
              float(v))
             for (x, y, z), s, o, v in zip(centre.tolist(), tree.size.tolist(), tree.occupied.tolist(),
-                                          tree.logodds.tolist())}
+                                          tree.logodds.tolist(), strict=True)}
 
 
 @pytest.fixture
@@ -113,11 +113,11 @@ def test_scenario_threshold_and_unknown(tmp_path, ot):
     tree = read_ot(ot)
     g = grids[0.5]
     idx = tree.lo - np.round(g.translate / RES).astype(int) - 32768
-    for (x, y, z), s, o in zip(idx.tolist(), tree.size.tolist(), tree.occupied.tolist()):
+    for (x, y, z), s, o in zip(idx.tolist(), tree.size.tolist(), tree.occupied.tolist(), strict=True):
         assert g.occupancy[x:x + s, y:y + s, z:z + s].all() == o and g.occupancy[x:x + s, y:y + s, z:z + s].any() == o
     solid, _ = load_grid(load_scenario(_scenario(tmp_path, ot, "", "u")).environment)   # unknown = "solid"
     covered = np.zeros_like(g.occupancy)
-    for (x, y, z), s in zip(idx.tolist(), tree.size.tolist()):
+    for (x, y, z), s in zip(idx.tolist(), tree.size.tolist(), strict=True):
         covered[x:x + s, y:y + s, z:z + s] = True
     assert np.array_equal(solid.occupancy, g.occupancy | ~covered)
 

@@ -21,7 +21,7 @@ class Counting(Backend):
     preferred_encoding = "boxes"
     calls = 0
 
-    def check(self, model, *, timeout=None, progress=None) -> CheckResult:
+    def check(self, model, *, timeout=None, progress=None) -> CheckResult:  # noqa: ARG002  (signature fixed by Backend.check)
         type(self).calls += 1
         res = plugins.get_backend("explicit")().check(model, timeout=timeout)
         res.backend = self.name
@@ -71,7 +71,8 @@ def third_party():
     plugins.pm.unregister(obj)
 
 
-def test_inline_backend_and_strategy_run_the_loop(third_party):
+@pytest.mark.usefixtures("third_party")
+def test_inline_backend_and_strategy_run_the_loop():
     assert "counting" in plugins.backends() and "two-levels" in plugins.refiners()
     Counting.calls = 0
     o = verify(COLLISION, base=4, max_res=64, backend="counting", refine="two-levels")
@@ -93,7 +94,7 @@ def test_duplicate_names_are_refused():
         plugins.pm.unregister(obj)
 
 
-def test_unknown_and_unavailable_backends_fail_at_selection(monkeypatch):
+def test_unknown_and_unavailable_backends_fail_at_selection():
     with pytest.raises(plugins.PluginError, match="registered:"):
         plugins.get_backend("no-such-backend")
 
@@ -143,7 +144,7 @@ def _registered(obj, name):
 
 
 @pytest.fixture
-def inline(request):
+def inline():
     """Register plugin objects by hand for one test: ``inline(obj, "name")``; unregistered afterwards."""
     done = []
 
@@ -160,7 +161,7 @@ def inline(request):
 
 class Raising:
     @hookimpl
-    def register_refiners(self, register):
+    def register_refiners(self, register):  # noqa: ARG002  (the hook's signature; this plugin fails before registering)
         raise RuntimeError("the strategy table is corrupt")
 
 
@@ -168,7 +169,7 @@ class Nameless:
     @hookimpl
     def register_refiners(self, register):
         class NoName(Refiner):
-            def plan(self, ctx):
+            def plan(self, ctx):  # noqa: ARG002  (signature fixed by Refiner.plan)
                 return RefinePlan(real=True)
         register(NoName)
 
@@ -176,7 +177,7 @@ class Nameless:
 class PlanRaises(Refiner):
     name = "plan-raises"
 
-    def plan(self, ctx):
+    def plan(self, ctx):  # noqa: ARG002  (signature fixed by Refiner.plan)
         raise ZeroDivisionError("a bug in the strategy")
 
 

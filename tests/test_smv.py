@@ -507,14 +507,14 @@ def test_install_real_second_call_is_fast(nusmv):
         from conftest import missing
         missing(f"NuSMV found via {how}, not the install location (.ci/run installs it there)")
     t0 = time.perf_counter()
-    assert str(nusmv_install.install_nusmv(progress=lambda m: None)) == path
+    assert str(nusmv_install.install_nusmv(progress=lambda _m: None)) == path
     assert time.perf_counter() - t0 < 0.5
 
 
 def test_install_reports_missing_tools(tmp_path, monkeypatch):
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
     with pytest.raises(nusmv_install.InstallError) as exc:
-        nusmv_install.install_nusmv(home=tmp_path / "home", progress=lambda m: None)
+        nusmv_install.install_nusmv(home=tmp_path / "home", progress=lambda _m: None)
     msg = str(exc.value)
     for tool in ("gcc", "make", "bison", "flex"):
         assert tool in msg

@@ -30,7 +30,7 @@ def clip_meets_box(tri, box_lo, box_hi) -> bool:
     poly = [tuple(p) for p in tri]
     for axis in range(3):
         for bound, keep_below in ((box_hi[axis], True), (box_lo[axis], False)):
-            def inside(p):
+            def inside(p, axis=axis, bound=bound, keep_below=keep_below):  # this pass's plane
                 return p[axis] <= bound if keep_below else p[axis] >= bound
             out = []
             for i, cur in enumerate(poly):

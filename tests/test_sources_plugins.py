@@ -24,7 +24,7 @@ class Cube(Source):
         self.centre, self.side = centre, side
 
     @classmethod
-    def parse(cls, c, table, prefix, base_dir, part):
+    def parse(cls, c, table, prefix, base_dir, part):  # noqa: ARG003  (signature fixed by Source.parse)
         return cls(c.coordinate(table["cube"], f"{prefix}.cube"), c.length(c.required(table, prefix, "side"), f"{prefix}.side"))
 
     def extent(self, units, place):
@@ -57,7 +57,8 @@ def test_builtins_register_through_the_hook():
     assert plugins.origin(plugins.sources()["octomap"]) == "source 'octomap' (built-in)"
 
 
-def test_a_third_party_source_in_a_scenario(tmp_path, cube_plugin):
+@pytest.mark.usefixtures("cube_plugin")
+def test_a_third_party_source_in_a_scenario(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text('[environment]\nbounds = {min = [0, 0, 0], size = 1}\nresolution = 8\n'
                  '[[environment.part]]\ncube = [0.5, 0.5, 0.5]\nside = 0.25\n'
@@ -80,7 +81,8 @@ def test_an_unknown_key_names_the_source(tmp_path):
         load_scenario(f)
 
 
-def test_two_plugins_claiming_a_source_name_is_a_plugin_error(cube_plugin):
+@pytest.mark.usefixtures("cube_plugin")
+def test_two_plugins_claiming_a_source_name_is_a_plugin_error():
     class Again:
         @hookimpl
         def register_sources(self, register):

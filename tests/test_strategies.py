@@ -70,7 +70,7 @@ def test_all_at_pose_splits_every_touched_solid_leaf_one_level():
     for _touched, solid, hit, plan in rec.seen:
         assert plan.leaves == [l for l in solid if l.res < 128]
         assert hit in plan.leaves
-    for it, (*_, plan) in zip(o.iterations, rec.seen):
+    for it, (*_, plan) in zip(o.iterations, rec.seen, strict=False):
         assert len(it.refined) == len(plan.leaves)
 
 

@@ -68,7 +68,8 @@ def test_csv_has_every_valid_cell_and_matches_direct_runs(collision_sweep):
         assert 0 < float(r["seconds"]) <= float(r["wall_s"])
 
 
-def test_printed_matrix_looks_like_the_papers_tables(collision_sweep, capsys, tmp_path):
+@pytest.mark.usefixtures("collision_sweep")
+def test_printed_matrix_looks_like_the_papers_tables(capsys, tmp_path):
     code = cli.main(["sweep", str(SAFE), "--max", "2,4", "--base", "2,4", "--jobs", "2", "--output", str(tmp_path),
                      "--quiet"])
     text = capsys.readouterr().out
@@ -146,11 +147,11 @@ def local_cluster():
     cluster.close()
 
 
-def test_dask_path_gives_the_same_rows(local_cluster, tmp_path):
+def test_dask_path_gives_the_same_rows(local_cluster):
     cells = sweep.cells_for(NEAR, [2, 4], [4, 8], ["explicit"], ["single", "deep"], timeout=120)
     local = sweep.run_sweep(cells, jobs=2)
     seen = []
-    dask = sweep.run_sweep(cells, scheduler=local_cluster.scheduler_address, progress=lambda d, t, r: seen.append(d))
+    dask = sweep.run_sweep(cells, scheduler=local_cluster.scheduler_address, progress=lambda d, *_: seen.append(d))
     keys = ("backend", "refine", "base", "max", "status", "checks", "refinements", "length", "pose")
     assert [{k: r[k] for k in keys} for r in dask] == [{k: r[k] for k in keys} for r in local]
     assert sorted(seen) == list(range(1, len(cells) + 1))
@@ -342,7 +343,7 @@ def test_cell_command_is_isolated(monkeypatch):
 
 def test_csv_is_written_before_anything_renders(tmp_path, monkeypatch, capsys):
     """A crash while drawing (any output step after the cells) leaves the results on disk."""
-    def broken(*a, **kw):
+    def broken(*_args, **_kwargs):
         raise RuntimeError("the renderer broke")
 
     monkeypatch.setattr(sweep, "write_heatmap", broken)

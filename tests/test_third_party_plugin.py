@@ -73,7 +73,8 @@ def test_the_example_declares_an_entry_point_in_the_voxcegar_group():
 
 
 @pytest.mark.slow  # pip install + two runs at Max 128: about 10 s
-def test_installed_plugin_is_discovered_and_runs_the_loop(installed):
+@pytest.mark.usefixtures("installed")
+def test_installed_plugin_is_discovered_and_runs_the_loop():
     eps = {ep.name: ep.value for ep in importlib.metadata.entry_points(group="voxcegar")}
     assert eps.get(NAME) == MODULE
     assert MODULE not in sys.modules  # nothing imported it by hand
@@ -95,7 +96,8 @@ def test_installed_plugin_is_discovered_and_runs_the_loop(installed):
     assert any(len(it.refined) > 1 for it in o.iterations)
 
 
-def test_cli_lists_the_plugin_and_the_allow_list_can_hide_it(installed):
+@pytest.mark.usefixtures("installed")
+def test_cli_lists_the_plugin_and_the_allow_list_can_hide_it():
     env = {k: v for k, v in os.environ.items() if k != "VOXCEGAR_PLUGINS"}
     cmd = [sys.executable, "-m", "voxcegar.core.cli", "plugins"]
     out = subprocess.run(cmd, capture_output=True, text=True, env={**env, "COLUMNS": "200"}, timeout=120).stdout

@@ -63,7 +63,8 @@ def test_the_example_declares_an_entry_point_in_the_voxcegar_group():
     assert "[project.entry-points.voxcegar]" in text and f'{NAME} = "{MODULE}"' in text
 
 
-def test_installed_source_is_discovered_and_used_from_a_scenario(installed, tmp_path):
+@pytest.mark.usefixtures("installed")
+def test_installed_source_is_discovered_and_used_from_a_scenario(tmp_path):
     eps = {ep.name: ep.value for ep in importlib.metadata.entry_points(group="voxcegar")}
     assert eps.get(NAME) == MODULE
     assert MODULE not in sys.modules  # nothing imported it by hand
@@ -98,7 +99,8 @@ def test_installed_source_is_discovered_and_used_from_a_scenario(installed, tmp_
     assert ball.any() and not moved[:, :, :12].any() and np.array_equal(moved[:, :, 12:], ball[:, :, :20])
 
 
-def test_cli_lists_the_source_plugin_and_verifies_with_it(installed, tmp_path):
+@pytest.mark.usefixtures("installed")
+def test_cli_lists_the_source_plugin_and_verifies_with_it(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "VOXCEGAR_PLUGINS"}
     cmd = [sys.executable, "-m", "voxcegar.core.cli", "plugins"]
     out = subprocess.run(cmd, capture_output=True, text=True, env={**env, "COLUMNS": "200"}, timeout=120).stdout

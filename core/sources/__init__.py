@@ -21,7 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Sequence
+from typing import Any, ClassVar
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -158,7 +159,7 @@ class Source:
     path: Path | None = None
 
     @classmethod
-    def parse(cls, c: Any, table: dict, prefix: str, base_dir: Path, part: bool) -> "Source":
+    def parse(cls, c: Any, table: dict, prefix: str, base_dir: Path, part: bool) -> Source:
         """Validate ``table`` (its keys already checked against ``keys`` / ``part_keys``); ``prefix`` is the
         dotted key of the table (``environment`` or ``environment.part[1]``)."""
         raise NotImplementedError
@@ -167,7 +168,7 @@ class Source:
         """Fields of the scenario's ``Environment`` this single-form source fills (kept for old callers)."""
         return {"path": self.path}
 
-    def load(self, source: str | None = None) -> tuple[VoxelGrid, list[str]]:
+    def load(self, source: str | None = None) -> tuple[VoxelGrid, list[str]]:  # noqa: ARG002  (the interface: overrides use it)
         """The single form: the source's own grid and notes (``source``: the scenario file, for messages)."""
         raise GridError(f"environment source {self.name!r}: the single form needs environment.bounds and "
                         f"environment.resolution; write it as an [[environment.part]]")
@@ -176,7 +177,7 @@ class Source:
         """World (lo, hi) metres that bound everything this part may make SOLID, placed; None: nothing."""
         raise NotImplementedError
 
-    def native_voxel(self, units: float) -> float | None:
+    def native_voxel(self, units: float) -> float | None:  # noqa: ARG002  (the interface: grid sources use it)
         """A grid source's voxel edge in metres (sets the composed resolution by default); else None."""
         return None
 
@@ -187,7 +188,7 @@ class Source:
         raise NotImplementedError
 
     @classmethod
-    def sniff(cls, path: Path, head: bytes) -> bool:
+    def sniff(cls, path: Path, head: bytes) -> bool:  # noqa: ARG003  (the interface: content sniffers use head)
         """Is this file (``head``: its first 512 bytes) one this source reads? Default: by suffix."""
         return path.suffix.lower() in cls.suffixes
 

@@ -20,7 +20,7 @@ class BoxesSource(Source):
         self.bounds_min, self.bounds_size, self.resolution = bounds_min, bounds_size, resolution
 
     @classmethod
-    def parse(cls, c, table, prefix, base_dir, part):
+    def parse(cls, c, table, prefix, base_dir, part):  # noqa: ARG003  (signature fixed by Source.parse)
         if not part:
             bounds = c.table(c.required(table, prefix, "bounds"), f"{prefix}.bounds", ("min", "size"))
             bmin = c.coordinate(c.required(bounds, f"{prefix}.bounds", "min"), f"{prefix}.bounds.min")
@@ -86,5 +86,5 @@ class BoxesSource(Source):
         return [f"{what}: {len(self.boxes)} rotated boxes, each as its bounding box after rotation"]
 
     @classmethod
-    def sniff(cls, path, head):
+    def sniff(cls, path, head):  # noqa: ARG003  (signature fixed by Source.sniff)
         return False

@@ -36,7 +36,7 @@ class BinvoxSource(Source):
         self._note = ""
 
     @classmethod
-    def parse(cls, c, table, prefix, base_dir, part):
+    def parse(cls, c, table, prefix, base_dir, part):  # noqa: ARG003  (signature fixed by Source.parse)
         from ..scenario import _env_path
         return cls(_env_path(c, table[cls.name], f"{prefix}.{cls.name}", base_dir))
 
@@ -45,7 +45,7 @@ class BinvoxSource(Source):
             self._grid, self._note = read_binvox(self.path, memory_limit=grid_memory_limit())
         return self._grid
 
-    def load(self, source=None):
+    def load(self, source=None):  # noqa: ARG002  (signature fixed by Source.load)
         grid = self._read()
         return grid, [f"{self.path}: {self._note}"] if self._note else []
 
@@ -62,7 +62,7 @@ class BinvoxSource(Source):
         return [f"{what}: {self.path.name}: {g.resolution}^3, {g.solid} SOLID; {note}"]
 
     @classmethod
-    def sniff(cls, path, head):
+    def sniff(cls, path, head):  # noqa: ARG003  (signature fixed by Source.sniff)
         return head.startswith(b"#binvox")
 
     @classmethod
@@ -90,7 +90,7 @@ class NpySource(Source):
         self._arr: np.ndarray | None = None
 
     @classmethod
-    def parse(cls, c, table, prefix, base_dir, part):
+    def parse(cls, c, table, prefix, base_dir, part):  # noqa: ARG003  (signature fixed by Source.parse)
         from ..scenario import _env_path
         path = _env_path(c, table[cls.name], f"{prefix}.npy", base_dir)
         translate = c.coordinate(c.required(table, prefix, "translate"), f"{prefix}.translate")
@@ -100,7 +100,7 @@ class NpySource(Source):
     def environment_fields(self):
         return {"path": self.path, "translate": self.translate, "voxel_size": self.voxel_size}
 
-    def load(self, source=None):
+    def load(self, source=None):  # noqa: ARG002  (signature fixed by Source.load)
         grid, note = load_npy(str(self.path), self.translate, self.voxel_size, memory_limit=grid_memory_limit())
         return grid, [f"{self.path}: {note}"] if note else []
 
@@ -121,7 +121,7 @@ class NpySource(Source):
         return [f"{what}: {self.path.name}: shape {tuple(arr.shape)}, {int(np.count_nonzero(arr))} SOLID; {note}"]
 
     @classmethod
-    def sniff(cls, path, head):
+    def sniff(cls, path, head):  # noqa: ARG003  (signature fixed by Source.sniff)
         return head.startswith(b"\x93NUMPY")
 
     @classmethod

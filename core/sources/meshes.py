@@ -50,7 +50,7 @@ class MeshSource(Source):
         return {"path": self.path, "units": self.units, "bounds_min": self.bounds_min,
                 "bounds_size": self.bounds_size, "resolution": self.resolution, "fill": self.fill}
 
-    def load(self, source=None):
+    def load(self, source=None):  # noqa: ARG002  (signature fixed by Source.load)
         from ..mesh import voxelize_mesh  # trimesh is imported only for mesh environments
         grid, notes = voxelize_mesh(self.path, self.units or "m", self.resolution, self.bounds_min,
                                     self.bounds_size, True if self.fill is None else self.fill)
@@ -100,7 +100,7 @@ class MeshSource(Source):
         return notes
 
     @classmethod
-    def sniff(cls, path, head):
+    def sniff(cls, path, head):  # noqa: ARG003  (signature fixed by Source.sniff)
         return path.suffix.lower() in cls.suffixes
 
     @classmethod

@@ -287,7 +287,7 @@ class OctoMapSource(Source):
         self._grid = None
 
     @classmethod
-    def parse(cls, c, table, prefix, base_dir, part):
+    def parse(cls, c, table, prefix, base_dir, part):  # noqa: ARG003  (signature fixed by Source.parse)
         from ..scenario import _env_path
         path = _env_path(c, table[cls.name], f"{prefix}.{cls.name}", base_dir)
         unknown = c.string(table.get("unknown", "solid"), f"{prefix}.unknown")
@@ -315,7 +315,7 @@ class OctoMapSource(Source):
             self._grid = grid, notes
         return self._grid
 
-    def load(self, source=None):
+    def load(self, source=None):  # noqa: ARG002  (signature fixed by Source.load)
         grid, notes = self._read()
         if self.resolution is not None and self.resolution < grid.resolution:
             notes = notes + [f"{self.path}: resolution = {self.resolution}: OR-pooled from {grid.resolution}^3"]
@@ -339,7 +339,7 @@ class OctoMapSource(Source):
         return notes + [f"{what}: {note}"]
 
     @classmethod
-    def sniff(cls, path, head):
+    def sniff(cls, path, head):  # noqa: ARG003  (signature fixed by Source.sniff)
         return head.startswith(b"# Octomap OcTree")
 
     @classmethod

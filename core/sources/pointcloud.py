@@ -107,7 +107,7 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
         if f not in fields:
             raise _err(path, f"no {f} field (FIELDS {' '.join(fields)[:60]})")
     dts = []
-    for f, s, t, c in zip(fields, sizes, types, counts):
+    for f, s, t, c in zip(fields, sizes, types, counts, strict=True):
         if (t, s) not in _PCD_TYPES or c < 1:
             raise _err(path, f"bad PCD header: field {f[:20]!r}: TYPE {t[:5]} SIZE {s} COUNT {c} not supported")
         dts.append((f"f{len(dts)}", _PCD_TYPES[(t, s)], (c,)))
@@ -128,7 +128,7 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
         raise _err(path, f"bad PCD header: DATA {' '.join(mode)[:30]!r}: ascii, binary or binary_compressed")
     mode = mode[0]
     extra = ""
-    row = sum(s * c for s, c in zip(sizes, counts))
+    row = sum(s * c for s, c in zip(sizes, counts, strict=True))
     check_memory(npts * (row + 48), f"{path}: {npts} points", limit)
     body = data[pos:]
     ix = [fields.index(f) for f in ("x", "y", "z")]
@@ -177,7 +177,7 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
                 raise _err(path, f"the compressed block does not decompress to its stated {usize} bytes")
         # column-major: each field's values for all points, one after the other
         cols, off = [], 0
-        for i, (s, c) in enumerate(zip(sizes, counts)):
+        for i, (s, c) in enumerate(zip(sizes, counts, strict=True)):
             n_b = npts * s * c
             if i in ix:
                 cols.append((i, np.frombuffer(raw[off:off + n_b], dtype=_PCD_TYPES[(types[i], s)])))
