@@ -514,7 +514,8 @@ def _int_list(text: str, flag: str) -> list[int]:
         vals = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise _InputError(f"command line: {flag} = {text!r}: expected comma-separated integers") from None
-    bad = [v for v in vals if v < 1 or v & (v - 1)]
+    from .grid import is_pow2
+    bad = [v for v in vals if not is_pow2(v)]
     if not vals or bad:
         raise _InputError(f"command line: {flag} = {text!r}: "
                           f"{'no value' if not vals else f'{bad[0]} is not a power of two'}")

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .grid import is_pow2
 
 # A successor must start where its predecessor ends, to this tolerance (metres).
 CONTINUITY_TOL = 1e-6
@@ -135,10 +136,6 @@ class Scenario:
 
 
 
-def _is_pow2(n: int) -> bool:
-    return n >= 1 and (n & (n - 1)) == 0
-
-
 class _Checker:
     """Typed accessors that raise ScenarioError naming ``file`` and the dotted key."""
 
@@ -202,7 +199,7 @@ class _Checker:
         n = self.integer(value, key)
         if n < 1:
             raise self.fail(key, value, "must be at least 1")
-        if not _is_pow2(n):
+        if not is_pow2(n):
             raise self.fail(key, value, "must be a power of two")
         return n
 
