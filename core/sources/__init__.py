@@ -198,18 +198,18 @@ class Source:
         raise GridError(f"{path}: the {cls.name} source has no info")
 
 
-def sources() -> dict[str, type]:
+def sources() -> dict[str, type[Source]]:
     """name -> Source class, every registered source (built-in and plugins)."""
     from .. import plugins
     return plugins.sources()
 
 
-def get_source(name: str) -> type:
+def get_source(name: str) -> type[Source]:
     from .. import plugins
     return plugins.get_source(name)
 
 
-def sniff(path: Path) -> type | None:
+def sniff(path: Path) -> type[Source] | None:
     """The source class that claims ``path`` by its own sniffing (content first, then suffix)."""
     try:
         with open(path, "rb") as fh:
