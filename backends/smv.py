@@ -138,7 +138,7 @@ class _SmvBackend(Backend):
         if run.workdir is not None:
             stats["files"] = str(run.workdir)
         if run.timed_out:
-            return self._unknown(f"timeout: {self.product} did not finish within {timeout:g} s", t0, stats)
+            return self._unknown(f"timeout: {self.product} did not finish in the {timeout:.3g} s left of the time limit", t0, stats)
         if run.out_of_memory:
             return self._unknown(f"out of memory: {self.product} hit the {self.opts['memory_mb']} MB limit",
                                  t0, stats)

@@ -10,7 +10,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -56,7 +57,7 @@ class Problem:
     clearance: float = 0.0
 
 
-def prepare(scenario: Scenario, grid: VoxelGrid, deadline: Optional[float] = None) -> Problem:
+def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) -> Problem:
     """Sample the motion and build the probe geometry against the Max grid ``grid``.
 
     ``deadline`` (time.perf_counter seconds): :class:`PrepareTimeout` when it passes."""
@@ -71,15 +72,15 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: Optional[float] = Non
     warnings = list(scenario.warnings)
     lo, hi = grid.translate, grid.translate + grid.scale
     out = np.zeros(graph.n_poses, dtype=bool)
-    for s, (offset, r) in enumerate(spheres):
+    for offset, r in spheres:
         centre = graph.positions + np.asarray(offset)
         reach = (r + clearance + inflation)[:, None]
         out |= np.any((centre - reach < lo) | (centre + reach > hi), axis=1)
     if out.any():
         first = int(np.argmax(out))
         seg = graph.segment_names[int(graph.segment_of[first])]
-        warnings.append(f"{int(out.sum())} poses reach outside the grid (first: pose {first} of segment "
-                        f"{seg!r}); space outside the grid counts as free")
+        warnings.append(f"{int(out.sum())} poses reach outside the grid with their spheres inflated for the motion "
+                        f"(first: pose {first} of segment {seg!r}); space outside the grid counts as free")
     try:
         envelope = stencil.envelope(occupancy=grid.occupancy, deadline=deadline)
     except TimeoutError:
@@ -96,9 +97,9 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: Optional[float] = Non
     return Problem(scenario.name, grid, graph, stencil, envelope, notes, warnings, clearance)
 
 
-def problem_from(scenario: Scenario, max_res: Optional[int], *, source: str, max_source: Optional[str] = None,
-                 base: Optional[int] = None, base_source: Optional[str] = None,
-                 deadline: Optional[float] = None) -> Problem:
+def problem_from(scenario: Scenario, max_res: int | None, *, source: str, max_source: str | None = None,
+                 base: int | None = None, base_source: str | None = None,
+                 deadline: float | None = None) -> Problem:
     """A validated scenario -> its Max grid (``max_res``; None = the grid's own) -> the prepared problem.
 
     The one way there, for the CLI, sweeps, benchmarks and tests. ``source`` names the scenario file in
@@ -129,7 +130,7 @@ def problem_from(scenario: Scenario, max_res: Optional[int], *, source: str, max
     return problem
 
 
-def load_problem(path: "str | Path", max_res: Optional[int]) -> Problem:
+def load_problem(path: str | Path, max_res: int | None) -> Problem:
     """Scenario file -> the prepared problem at Max ``max_res`` (None = the grid's own)."""
     from .scenario import load_scenario
     return problem_from(load_scenario(path), max_res, source=str(path))
@@ -143,9 +144,9 @@ class Iteration:
     model_size: int
     seconds: float
     verdict: str
-    length: Optional[int] = None
-    pose: Optional[int] = None
-    hit: Optional[dict[str, Any]] = None
+    length: int | None = None
+    pose: int | None = None
+    hit: dict[str, Any] | None = None
     refined: list[dict[str, Any]] = field(default_factory=list)   # abstract voxels split
     motion: list[dict[str, Any]] = field(default_factory=list)    # motion / exactness refinements
     stats: dict[str, Any] = field(default_factory=dict)
@@ -154,21 +155,21 @@ class Iteration:
 @dataclass
 class Outcome:
     verdict: Verdict
-    proof: Optional[str] = None
-    reason: Optional[str] = None
-    counterexample: Optional[Counterexample] = None
-    real_voxel: Optional[tuple[int, int, int]] = None
+    proof: str | None = None
+    reason: str | None = None
+    counterexample: Counterexample | None = None
+    real_voxel: tuple[int, int, int] | None = None
     iterations: list[Iteration] = field(default_factory=list)
     refinements: int = 0
     motion_refinements: int = 0
     seconds: float = 0.0
-    abstraction: Optional[Abstraction] = None
+    abstraction: Abstraction | None = None
     snapshots: list[Snapshot] = field(default_factory=list)  # the abstraction after each refinement
-    graph: Optional[PoseGraph] = None      # the behaviour as refined by the loop (poses the report names)
-    stencil: Optional[Stencil] = None
+    graph: PoseGraph | None = None      # the behaviour as refined by the loop (poses the report names)
+    stencil: Stencil | None = None
 
     @property
-    def contact(self) -> Optional[Contact]:
+    def contact(self) -> Contact | None:
         return None if self.counterexample is None else self.counterexample.contact
 
 
@@ -189,8 +190,8 @@ def _plugin_error(during: str, obj: Any, exc: Exception) -> Exception:
 
 
 def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding, base: int, *,
-        paper_mode: bool = False, timeout: Optional[float] = None, started: Optional[float] = None,
-        progress: Optional[Callable[[str, dict[str, Any]], None]] = None,
+        paper_mode: bool = False, timeout: float | None = None, started: float | None = None,
+        progress: Callable[[str, dict[str, Any]], None] | None = None,
         snapshots: bool = False, motion_tolerance: float = MOTION_TOLERANCE) -> Outcome:
     """Run the workflow from Base ``base`` to the Max grid of ``problem``.
 
@@ -205,14 +206,15 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
     a = Abstraction(problem.grid, base)
     graph, stencil, envelope = problem.graph.copy(), problem.stencil.copy(), problem.envelope
     out = Outcome(Verdict.UNKNOWN, abstraction=a, graph=graph, stencil=stencil)
-    say = progress or (lambda kind, info: None)
+    say = progress or (lambda *_: None)
 
     def timed_out() -> bool:
         return timeout is not None and time.perf_counter() - start >= timeout
 
     def timeout_reason(extra: str = "") -> str:
+        aside = f"; before that: {unresolved[min(unresolved)]}" if unresolved else ""
         return (f"timeout after {timeout:g} s (the limit you gave; {len(out.iterations)} checks, "
-                f"{a.refinements} voxel and {out.motion_refinements} motion refinements{extra})")
+                f"{a.refinements} voxel and {out.motion_refinements} motion refinements{extra}){aside}")
 
     def snap() -> None:
         if snapshots:
@@ -273,7 +275,10 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         if isinstance(why, str):
             if cex.pose in unresolved:
                 return _finish(out, t0, reason=why)
-            _set_aside(cex.pose, why, unresolved, stencil, it)
+            # this pose and every other as close below the tolerance go aside at once, not one check each
+            aside = [cex.pose] + [q for q in _grazing_poses(graph, stencil, problem.grid, motion_tolerance)
+                                  if q not in unresolved and q != cex.pose]
+            _set_aside(aside, why, unresolved, stencil, problem.grid.occupancy, it)
             continue
         envelope = why
         out.motion_refinements += sum(1 for m in it.motion if m["kind"] == "motion")
@@ -288,7 +293,7 @@ def _require(backend: Backend) -> None:
         raise PluginError(f"backend {backend.name!r} cannot check the collision model: it lacks {', '.join(lacks)}")
 
 
-def _inconsistent(cex: Counterexample, a: Abstraction) -> Optional[str]:
+def _inconsistent(cex: Counterexample, a: Abstraction) -> str | None:
     """Why a replayed counterexample contradicts the abstraction (a bug in an encoding), or None."""
     if not a.value(cex.leaf):  # the model said SOLID: encoding and abstraction disagree
         return f"internal error: hit leaf {cex.leaf} is FREE in the abstraction"
@@ -298,7 +303,7 @@ def _inconsistent(cex: Counterexample, a: Abstraction) -> Optional[str]:
 
 
 def _no_counterexample(out: Outcome, res: CheckResult, unresolved: dict[int, str],
-                       late: Optional[str]) -> Optional[str]:
+                       late: str | None) -> str | None:
     """A check without a counterexample: SAFE (setting ``out``) and None, or the UNKNOWN reason."""
     if res.verdict is Verdict.UNKNOWN:
         return late or res.reason
@@ -309,16 +314,42 @@ def _no_counterexample(out: Outcome, res: CheckResult, unresolved: dict[int, str
     return None
 
 
-def _set_aside(pose: int, why: str, unresolved: dict[int, str], stencil: Stencil, it: Iteration) -> None:
-    """A near miss below the tolerance: SAFE is out of reach, but a real contact elsewhere may still be
-    found (UNSAFE needs an exact contact, so leaving the pose's inflation out cannot make one up)."""
-    unresolved[pose] = why
-    stencil.set_inflation(np.array([pose]), np.zeros(1))
-    it.motion.append({"kind": "unresolved", "pose": pose, "reason": why})
+def _grazing_poses(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, tolerance: float) -> list[int]:
+    """Poses touching a SOLID voxel whose every step in or out stays within (0, tolerance] of contact
+    and is already as short as motion refinement cuts (no finer than the tolerance)."""
+    occ = g.occupancy
+    contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)
+    out = []
+    for p in _poses_touching_solid(stencil, occ).tolist():
+        steps = graph.edges_of([p])
+        if not steps:
+            continue
+        close = True
+        for (a, b) in steps:
+            pa, pb = graph.positions[a], graph.positions[b]
+            gap, _ = _edge_margin(stencil, g, pa, pb)
+            if not (contact_tol < gap <= tolerance and 0.5 * float(np.linalg.norm(pb - pa)) < 0.95 * tolerance + 1e-12):
+                close = False
+                break
+        if close:
+            out.append(p)
+    return out
 
 
-def _check(backend: Backend, model: Any, it: Iteration, remaining: Optional[float],
-           say: Callable[[str, dict[str, Any]], None]) -> "CheckResult | str":
+def _set_aside(poses: list[int], why: str, unresolved: dict[int, str], stencil: Stencil, occ: np.ndarray,
+               it: Iteration) -> None:
+    """Near misses below the tolerance: SAFE is out of reach, but a real contact elsewhere may still be
+    found (UNSAFE needs an exact contact, so leaving these poses' inflation out cannot make one up)."""
+    for p in poses:
+        unresolved[p] = why
+    arr = np.array(poses, dtype=np.int64)
+    stencil.set_inflation(arr, np.zeros(len(arr)))
+    stencil.make_exact(stencil.loose_rows(arr, occ))  # their smaller radius may make rows loose: all now
+    it.motion.append({"kind": "unresolved", "pose": poses[0], "poses": len(poses), "reason": why})
+
+
+def _check(backend: Backend, model: Any, it: Iteration, remaining: float | None,
+           say: Callable[[str, dict[str, Any]], None]) -> CheckResult | str:
     """One check, recorded in ``it``; the result, or why the backend failed (never a verdict)."""
     tc = time.perf_counter()
     try:
@@ -359,7 +390,7 @@ def _structural(refiner: Refiner, a: Abstraction, cex: Counterexample, stencil: 
 
 
 def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
-                   cex: Counterexample, it: Iteration, tolerance: float) -> "np.ndarray | str":
+                   cex: Counterexample, it: Iteration, tolerance: float) -> np.ndarray | str:
     """Behavioural refinement after a SOLID Max voxel was hit without an exact contact; returns the
     new envelope, or why it cannot go on.
 
@@ -373,13 +404,14 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     p = cex.pose
     occ = g.occupancy
     loose = stencil.loose_rows(np.array([p]), occ)
-    if loose:
+    if loose:  # and every other row as loose, at once
+        loose = sorted(set(loose) | set(stencil.loose_rows(_poses_touching_solid(stencil, occ), occ)))
         stencil.make_exact(loose)
         it.motion.append({"kind": "exact", "pose": p, "rows": len(loose)})
         return envelope  # exact rows touch fewer voxels: the envelope stays a cover
     h = graph.inflation()
     hit_poses = _poses_touching_solid(stencil, occ)
-    parts: dict[tuple[int, int], "int | list[float]"] = {}
+    parts: dict[tuple[int, int], int | list[float]] = {}
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
     contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)
     budget = [MAX_POSES - graph.n_poses]
@@ -435,7 +467,7 @@ def _edge_margin(stencil: Stencil, g: VoxelGrid, pa: np.ndarray, pb: np.ndarray)
     from .contact import segment_box_distance, solid_voxels_near
     best, which = np.inf, (0, 0, 0)
     reach = 0.5 * float(np.linalg.norm(pb - pa))
-    for off, r in zip(stencil.offsets_m, stencil.radii):
+    for off, r in zip(stencil.offsets_m, stencil.radii, strict=True):
         sa, sb = pa + np.asarray(off), pb + np.asarray(off)
         far = r + stencil.clearance + reach + g.voxel_size
         vox = solid_voxels_near(g.occupancy, g.translate, g.voxel_size, np.minimum(sa, sb) - far,
@@ -468,7 +500,7 @@ def _adaptive_cuts(stencil: Stencil, g: VoxelGrid, pa: np.ndarray, pb: np.ndarra
             + _adaptive_cuts(stencil, g, pa, pb, max(gr, gap), tm, t1, tolerance, budget, depth + 1))
 
 
-def _solid_in_leaf(cex: Counterexample, a: Optional[Abstraction]) -> np.ndarray:
+def _solid_in_leaf(cex: Counterexample, a: Abstraction | None) -> np.ndarray:
     """(n, 3): the Max voxels the pose touches that are SOLID, inside the hit leaf (all of them if ``a`` is None)."""
     v = cex.max_voxels
     if a is None or not len(v):
@@ -481,7 +513,7 @@ def _leaves_in_model(view: AbstractionView) -> int:
     return len(view.envelope_leaves())
 
 
-def _finish(out: Outcome, t0: float, reason: Optional[str] = None) -> Outcome:
+def _finish(out: Outcome, t0: float, reason: str | None = None) -> Outcome:
     out.seconds = time.perf_counter() - t0
     if out.abstraction is not None:
         out.refinements = out.abstraction.refinements

@@ -87,7 +87,8 @@ def reset() -> None:
 
 
 def _dist_label(dist: Any) -> str:
-    return f"{dist.metadata['Name']} {dist.version}"
+    name = dist.metadata["Name"]  # None when the package was uninstalled under a running process
+    return f"{name} {dist.version}" if name else "a package that is no longer installed"
 
 
 def _entry_point_table() -> dict[str, list[tuple[Any, Any]]]:

@@ -17,7 +17,7 @@ class Counting(Backend):
     """A third-party backend: delegates to the explicit one and counts its calls."""
 
     name = "counting"
-    capabilities = frozenset({"proof", "shortest"})
+    capabilities = frozenset({"proof", "shortest", "inputs", "choice"})
     preferred_encoding = "boxes"
     calls = 0
 
