@@ -19,6 +19,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 from collections.abc import Callable
+from typing import Any
 
 from voxcegar.core import errors
 from voxcegar.core.hookspecs import hookimpl
@@ -177,12 +178,12 @@ if __name__ == "__main__":  # pragma: no cover - manual use
         sys.exit(1)
 
 
-def _add_arguments(parser) -> None:
+def _add_arguments(parser: Any) -> None:
     parser.add_argument("what", choices=["nusmv"], help="what to install")
     parser.add_argument("--force", action="store_true", help="rebuild even when installed")
 
 
-def _run(args) -> int:
+def _run_install(args: Any) -> int:
     path = install_nusmv(force=args.force, progress=lambda m: print(m, file=sys.stderr))
     print(path)
     return 0
@@ -192,4 +193,4 @@ def _run(args) -> int:
 def register_commands(register):
     """`voxcegar install nusmv`: the SMV plugin's own command (core imports no backend)."""
     from voxcegar.core.command import Command
-    register(Command("install", "build and install a checker binary", _add_arguments, _run))
+    register(Command("install", "build and install a checker binary", _add_arguments, _run_install))

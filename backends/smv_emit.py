@@ -34,6 +34,7 @@ What the text looks like, and why:
 
 from __future__ import annotations
 
+import builtins
 import io
 import re
 import sys
@@ -67,7 +68,7 @@ class Emitted:
     model: Model | None = None      # the model written: ``fit_model`` of the input (often the same)
     offsets: dict[str, int] = field(default_factory=dict)  # IR name -> value written = value - offset
 
-    @property
+    @builtins.property  # the field above is called `property` (the SMV property's name)
     def names(self) -> dict[str, str]:
         """SMV variable name -> IR name, for every variable a trace prints."""
         return {**self.state, **self.inputs}

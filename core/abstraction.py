@@ -20,7 +20,7 @@ from .grid import GridError, VoxelGrid, check_memory, is_pow2, or_pool, pool_byt
 
 class Leaf(NamedTuple):
     res: int                     # Voxel-resolution of this abstract voxel
-    index: tuple[int, int, int]  # its [x, y, z] index at that resolution
+    index: tuple[int, int, int]  # type: ignore[assignment]  # its [x, y, z] index at that resolution (NamedTuple field named like tuple.index, kept: the public name)
 
 
 class Abstraction:

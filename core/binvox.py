@@ -43,8 +43,8 @@ _INT = re.compile(rb"[+-]?[0-9]+")
 _DECIMAL = re.compile(rb"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
 
 
-def _err(path: object, msg: str) -> GridError:
-    return GridError(f"{os.fspath(path)}: {msg}")  # type: ignore[arg-type]
+def _err(path: str | os.PathLike[str], msg: str) -> GridError:
+    return GridError(f"{os.fspath(path)}: {msg}")
 
 
 def _show(tok: bytes) -> str:
@@ -52,7 +52,7 @@ def _show(tok: bytes) -> str:
     return repr(tok.decode("latin-1"))
 
 
-def _parse_header(f: BinaryIO, path: object) -> tuple[int, tuple[int, int, int], np.ndarray, float]:
+def _parse_header(f: BinaryIO, path: str | os.PathLike[str]) -> tuple[int, tuple[int, int, int], np.ndarray, float]:
     """Parse the header up to and including the ``data`` line.
 
     Returns (version, dims, translate (3,) metres, scale metres); ``f`` is left at

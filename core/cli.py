@@ -16,7 +16,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 from collections.abc import Sequence
 
 EXIT_SAFE, EXIT_UNSAFE, EXIT_UNKNOWN = 0, 1, 2
@@ -24,7 +24,7 @@ EXIT_INPUT, EXIT_PLUGIN, EXIT_INSTALL, EXIT_INTERNAL = 3, 4, 5, 6
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse would exit 2, which means UNKNOWN here
+    def error(self, message: str) -> NoReturn:  # argparse would exit 2, which means UNKNOWN here
         self.print_usage(sys.stderr)
         print(f"voxcegar: error: {message}", file=sys.stderr)
         sys.exit(EXIT_INPUT)
@@ -361,8 +361,8 @@ def _name_contact(report: dict[str, Any], problem: Any, outcome: Any, scenario: 
     boxes environment, the name of the box the contacted voxel meets."""
     from .report import locate_on_segment
     c = report.get("counterexample")
-    k = c and c.get("contact")
-    if not k:
+    k = c.get("contact") if c else None
+    if not c or not k:
         return
     k.update(locate_on_segment(problem.graph, outcome.graph, k))
     env = scenario.environment

@@ -21,7 +21,7 @@ import numpy as np
 
 FIGSIZE = (16.5, 6.0)   # inches
 DPI = 100               # so the PNG is 1650 x 600 pixels
-PLAIN = {"parse_math": False, "usetex": False}  # text properties for data (names): no mathtext, no TeX
+PLAIN: dict[str, Any] = {"parse_math": False, "usetex": False}  # text properties for data (names): no mathtext, no TeX
 NAME_LIMIT = 100        # characters of the scenario name shown in the title
 
 # a unit cube: 6 faces, 4 corners each

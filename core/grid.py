@@ -97,7 +97,7 @@ MIN_VOXEL = 1e-9     # metres
 MAX_EXTENT = 1e9     # metres: |translate| and the side
 
 
-def check_frame(translate: Sequence[float], scale: float, resolution: int, where: str,
+def check_frame(translate: Sequence[float] | np.ndarray, scale: float, resolution: int, where: str,
                 translate_key: str = "translate", scale_key: str = "scale") -> None:
     """Refuse a world frame the float geometry cannot use, naming ``where`` (the file) and the key.
 
@@ -153,7 +153,7 @@ def or_pool(occ: np.ndarray, factor: int) -> np.ndarray:
         raise GridError(f"cannot pool resolution {n} by {factor}")
     if not is_pow2(factor):
         m = n // factor
-        return occ.reshape(m, factor, m, factor, m, factor).any(axis=(1, 3, 5))
+        return np.asarray(occ.reshape(m, factor, m, factor, m, factor).any(axis=(1, 3, 5)))
     # halve one axis at a time, slab by slab along x: every temporary is a small slab, so the
     # peak stays near the output's size and no slow multi-axis reduction runs
     m = n // factor

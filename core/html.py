@@ -304,7 +304,7 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
     # the view is the region around the motion (the grid's cube clipped to it): coarse leaves reach far beyond
     lo = np.maximum(centres.min(axis=0) - reach, t)
     hi = np.minimum(centres.max(axis=0) + reach, t + grid.scale)
-    axis = {ax: {"title": {"text": f"{ax} (m)"}, "range": [float(lo[n]), float(hi[n])]}
+    axis: dict[str, dict[str, Any]] = {ax: {"title": {"text": f"{ax} (m)"}, "range": [float(lo[n]), float(hi[n])]}
             for n, ax in enumerate("xyz")}
     axis_style = {"backgroundcolor": "#E5ECF6", "gridcolor": "white", "linecolor": "white", "showbackground": True,
                   "ticks": "", "zerolinecolor": "white", "gridwidth": 2}  # plotly's default template, 3D part

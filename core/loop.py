@@ -271,8 +271,9 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                                                f"({why}), but no voxel the pose touches in the hit leaf is "
                                                f"SOLID at Max-resolution")
         # a SOLID Max voxel is hit, but the exact robot does not touch it: refine the motion
-        why = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
-        if isinstance(why, str):
+        moved = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
+        if isinstance(moved, str):
+            why = moved
             if cex.pose in unresolved:
                 return _finish(out, t0, reason=why)
             # this pose and every other as close below the tolerance go aside at once, not one check each
@@ -280,7 +281,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                                   if q not in unresolved and q != cex.pose]
             _set_aside(aside, why, unresolved, stencil, problem.grid.occupancy, it)
             continue
-        envelope = why
+        envelope = moved
         out.motion_refinements += sum(1 for m in it.motion if m["kind"] == "motion")
 
 

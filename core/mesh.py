@@ -353,6 +353,8 @@ def voxelize_mesh(path: str | os.PathLike, units: str = "m", resolution: int = 1
                      f"padded by one voxel")
     else:
         origin = np.asarray(bounds_min, dtype=float).reshape(3)
+        if bounds_size is None:
+            raise GridError(f"{path}: bounds need a size")
         size = float(bounds_size)
         if not (np.all(np.isfinite(origin)) and math.isfinite(size) and size > 0):
             raise GridError(f"{path}: bounds must be finite with a positive size")

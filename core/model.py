@@ -505,7 +505,8 @@ class Bounds:
             if x.op == "*":
                 p = (a * d, a * f, c * d, c * f)
                 return min(p), max(p)
-            k = int(x.right.value)  # type: ignore[union-attr]
+            assert isinstance(x.right, Const)  # validate(): / and mod take a constant divisor
+            k = int(x.right.value)
             if x.op == "/":  # truncating division is monotone in the dividend
                 q = (int(_truncdiv(a, k)), int(_truncdiv(c, k)))
                 return min(q), max(q)
@@ -521,9 +522,9 @@ class Bounds:
             return min(a, d), max(c, f)
         if isinstance(x, Case):
             parts = []
-            for cond, v in x.branches:
-                self(cond)
-                parts.append(self(v))
+            for guard, val in x.branches:
+                self(guard)
+                parts.append(self(val))
             parts.append(self(x.default))
             return min(p[0] for p in parts), max(p[1] for p in parts)
         if isinstance(x, Lookup):

@@ -17,9 +17,10 @@ def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: 
     cex_d: dict[str, Any] | None = None
     if cex is not None:
         a = outcome.abstraction
+        assert a is not None  # the loop always keeps its abstraction in the outcome
         real = outcome.real_voxel
         g = problem.grid
-        lo, hi = g.box_of(real) if real is not None else (None, None)
+        lo, hi = g.box_of(real) if real is not None else ([0.0] * 3, [0.0] * 3)
         last = cex.steps[-1]
         cex_d = {
             "length": cex.length,

@@ -100,7 +100,7 @@ def run_cell(cell: Cell | dict) -> dict[str, Any]:
 
 
 def _row(c: Cell, **kw: Any) -> dict[str, Any]:
-    row = {k: "" for k in COLUMNS}
+    row: dict[str, Any] = {k: "" for k in COLUMNS}
     row.update(scenario=Path(c.scenario).name, backend=c.backend, refine=c.refine, encoding=c.encoding or "",
                base=c.base, max=c.max)
     row.update(kw)
@@ -159,15 +159,15 @@ def run_sweep(cells: list[Cell], *, jobs: int = 1, scheduler: str | None = None,
     if jobs < 1:
         raise SweepError(f"--jobs = {jobs}: must be at least 1")
     say = progress or (lambda *_: None)
-    rows: list[dict | None] = [None] * len(cells)
+    rows: list[dict[str, Any] | None] = [None] * len(cells)
     if scheduler:
         _run_dask(cells, scheduler, grace, rows, say, connect_timeout)
     else:
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             futs = {pool.submit(run_cell_isolated, c, grace): i for i, c in enumerate(cells)}
             for n, f in enumerate(as_completed(futs), 1):
-                rows[futs[f]] = f.result()
-                say(n, len(cells), rows[futs[f]])
+                row = rows[futs[f]] = f.result()
+                say(n, len(cells), row)
     return [r for r in rows if r is not None]
 
 
