@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 
 from voxcegar.core.backend import ModelNotSupported
 from voxcegar.core.model import (kind_of, And, Binary, BoolType, Bounds, Case, Const, Expr,
-                                 IntType, Ite, Lookup, Model, Neg, Not, Or, Var, children, evaluate,
-                                 format_expr)
+                                 IntType, Ite, Lookup, Model, Neg, Not, Or, Var, children, evaluate)
+from voxcegar.core.model_text import format_expr
 
 #: the largest magnitude of any value in an emitted model (NuSMV 2.5.4: 32-bit signed ``int``)
 LIMIT = 2**31 - 1

@@ -55,6 +55,9 @@ def pick_snapshots(n: int) -> list[int]:
     return sorted({0, n // 2, n - 1}) if n else []
 
 
+# long on purpose: three panels drawn by one loop body in drawing order (leaves, trajectory, hit, labels)
+
+
 def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
     """Write the three-panel PNG for a run made with ``snapshots=True``; returns the path.
 

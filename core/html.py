@@ -192,6 +192,9 @@ def _snapshot_leaves(snap: Any) -> list[tuple[int, np.ndarray]]:
     return solid_leaves(values, leaf_res)
 
 
+# long on purpose: the traces of one 3D figure in drawing order (cell, runs, contact, spheres, slider); each block is a few lines and reads top to bottom like the picture
+
+
 def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     """The plotly figure (as a dict) and facts about what it draws (for the page's notes)."""
     grid = problem.grid
@@ -427,6 +430,9 @@ try{var fig=FIGURE;
 }catch(err){b.dataset.errors=(b.dataset.errors||'')+' '+err;b.dataset.rendered='error';}
 })();
 """
+
+
+# long on purpose: one page template filled in order (head, verdict, figure, tables, data); splitting it would scatter the markup
 
 
 def render_html(report: dict[str, Any], problem: Any, outcome: Any, scenario_text: str | None = None) -> str:

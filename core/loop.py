@@ -189,6 +189,7 @@ def _plugin_error(during: str, obj: Any, exc: Exception) -> Exception:
     return plugins.failure(obj, during, exc)
 
 
+# long on purpose: the loop itself in order (check, confirm, refine the voxels or the motion); the steps are helpers
 def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding, base: int, *,
         paper_mode: bool = False, timeout: float | None = None, started: float | None = None,
         progress: Callable[[str, dict[str, Any]], None] | None = None,

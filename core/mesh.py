@@ -196,6 +196,9 @@ _U = 2.0 ** -53  # unit roundoff of float64
 _SLAB = 1 << 22  # winding counters per slab of x rows in the fill's final pass (float64: 32 MB)
 
 
+# long on purpose: the exact winding fill in sequence (snap, crossings, exact ties, accumulate), sharing the sparse crossing arrays; each step is commented
+
+
 def interior_voxels(tri: np.ndarray, resolution: int, occ: np.ndarray | None = None,
                     memory_limit: int | None = None, what: str = "the mesh fill") -> np.ndarray:
     """Set the voxels of an n^3 grid whose centre is inside a closed mesh (nonzero winding along +z).

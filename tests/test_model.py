@@ -5,7 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from voxcegar.core.model import (Binary, Case, Const, IntType, Ite, Lookup, Model, ModelError, Neg, Not, Var,
-                                 bounds, evaluate, format_expr, format_model)
+                                 bounds, evaluate)
+from voxcegar.core.model_text import format_expr, format_model
 
 X, Y = Var("x"), Var("y")
 M = Model("m", {"x": IntType(-9, 9), "y": IntType(0, 5)}, init={"x": (Const(0),), "y": (Const(0),)},
