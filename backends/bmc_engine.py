@@ -32,6 +32,7 @@ from typing import Any
 
 from pysmt.exceptions import SolverReturnedUnknownResultError
 
+from voxcegar.core.errors import ModelError
 from voxcegar.core.explore import initial_values
 from voxcegar.core.model import BoolType, Bounds, Model, evaluate
 from voxcegar.core.result import BackendError, CheckResult, ProgressFn, Proof, Trace, Verdict, replay
@@ -399,7 +400,7 @@ class Engine:
         inv = next((n for n in violated if not n.startswith("!range:")), None)
         if inv is None:
             var = violated[0].split(":", 1)[1]
-            raise ValueError(f"model {self.model.name}: next value of {var} leaves its range "
+            raise ModelError(f"model {self.model.name}: next value of {var} leaves its range "
                              f"(at step {k})")
         trace = Trace(steps, inv)
         cut = replay(self.model, trace)

@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from voxcegar.core.errors import ModelError
 from voxcegar.core.backend import Backend
 from voxcegar.core.hookspecs import hookimpl
 from voxcegar.core.model import Model, evaluate
@@ -184,7 +185,7 @@ class _SmvBackend(Backend):
         if not violated:
             bad = self._range_violation(model, em, raw.steps[-1])
             if bad:
-                raise BackendError(f"model {model.name}: {bad}")
+                raise ModelError(f"model {model.name}: {bad}")  # the same error every backend raises
             raise BackendError(f"{self.product} trace ends in a state where every invariant holds")
         raw.invariant = violated[0]
         try:

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ModelError
 from .model import Expr, Model, evaluate, reads
 
 # state spaces up to this size keep a visited bitmap; larger ones a set of keys
@@ -145,7 +146,7 @@ def successors(model: Model, space: StateSpace, keys: np.ndarray, grid: InputGri
             inside = (c >= space.lo[i]) & (c <= space.hi[i])
             if not inside.all():
                 if not drop_escapes:
-                    raise ValueError(f"model {model.name}: next value of {v} leaves its range")
+                    raise ModelError(f"model {model.name}: next value of {v} leaves its range")
                 ok = inside if ok is None else ok & inside
         cols = dict(zip(space.names, combo, strict=True))
         p, q = pk, ik

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from voxcegar.core.errors import ModelError
+
 from conftest import require_backend
 from corpus import CORPUS, REFUSALS, counter_safe, counter_unsafe, input_unsafe, two_invariants_unsafe
 from voxcegar.backends import nusmv_install, smv_emit
@@ -226,7 +228,7 @@ def test_reachable_out_of_range_is_an_error(nusmv):
     x = Var("x")
     m = Model("oor", {"x": IntType(0, 5)}, init={"x": (Const(0),)}, next={"x": (x + 1,)},
               invariants={"ok": x.le(5)}).validate()
-    with pytest.raises(BackendError, match="outside 0..5"):
+    with pytest.raises(ModelError, match="outside 0..5"):  # one error for every backend
         nusmv().check(m)
 
 
