@@ -6,8 +6,12 @@ refused with a GridError over the budget ``grid_memory_limit()`` ($VOXCEGAR_GRID
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 from .grid import GridError, VoxelGrid, grid_memory_limit, is_pow2, reduce_to
 from .scenario import Environment
+
+_T = TypeVar("_T")
 
 __all__ = ["grid_memory_limit", "load_grid", "split_warnings", "max_grid"]
 
@@ -36,14 +40,21 @@ def load_grid(env: Environment, source: str | None = None) -> tuple[VoxelGrid, l
         raise plugins.failure(src, "load", exc) from exc
 
 
+def _given(env: Environment, name: str, value: _T | None) -> _T:
+    """A field the environment's kind needs (an Environment built by hand may leave it None)."""
+    if value is None:
+        raise GridError(f"a {env.kind} environment needs {name}; it is not set")
+    return value
+
+
 def _legacy_source(env: Environment):
     from .sources.boxes import BoxesSource
     from .sources.grids import BinvoxSource, NpySource
     from .sources.meshes import MeshSource
     if env.kind == "binvox":
-        return BinvoxSource(env.path)
+        return BinvoxSource(_given(env, "path", env.path))
     if env.kind == "npy":
-        return NpySource(env.path, env.translate, env.voxel_size)
+        return NpySource(_given(env, "path", env.path), env.translate, _given(env, "voxel_size", env.voxel_size))
     if env.kind == "boxes":
         return BoxesSource(env.boxes, env.box_names, env.bounds_min, env.bounds_size, env.resolution)
     if env.kind == "mesh":

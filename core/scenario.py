@@ -14,13 +14,17 @@ import math
 import tomllib
 from collections import deque
 from dataclasses import dataclass, field
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import InputError
 from .grid import is_pow2
+
+if TYPE_CHECKING:
+    from .sources import Source
 
 # A successor must start where its predecessor ends, to this tolerance (metres).
 CONTINUITY_TOL = 1e-6
@@ -285,13 +289,9 @@ def _spheres(c: _Checker, robot: dict) -> list[tuple[tuple[float, float, float],
         raise c.fail("robot", _MISSING, "give radius (one sphere) or spheres (several), not both")
     if "radius" in robot:
         return [((0.0, 0.0, 0.0), c.length(robot["radius"], "robot.radius"))]
-    items = c.list_(robot["spheres"], "robot.spheres")
-    if not items:
-        raise c.fail("robot.spheres", items, "needs at least one sphere")
     out = []
-    for i, sp in enumerate(items):
-        key = f"robot.spheres[{i}]"
-        sp = c.table(sp, key, ("offset", "radius"))
+    for key, sp in _tables(c, robot["spheres"], "robot.spheres", "needs at least one sphere"):
+        c.table(sp, key, ("offset", "radius"))
         offset = c.coordinate(c.required(sp, key, "offset"), f"{key}.offset")
         out.append((offset, c.length(c.required(sp, key, "radius"), f"{key}.radius")))
     return out
@@ -317,21 +317,14 @@ def _environment(c: _Checker, value: Any, base_dir: Path) -> Environment:
                 raise c.fail(f"environment.{k}", v, "unknown key beside [[environment.part]]; allowed: "
                                                     "part, bounds, resolution (the source keys go in a part)")
         bounds, resolution = _frame_keys(c, env)
-        items = c.list_(env["part"], "environment.part")
-        if not items:
-            raise c.fail("environment.part", items, "needs at least one part")
         parts = []
-        for i, item in enumerate(items):
-            key = f"environment.part[{i}]"
-            if not isinstance(item, dict):
-                raise c.fail(key, item, f"must be a table, got {type(item).__name__}")
+        for key, item in _tables(c, env["part"], "environment.part", "needs at least one part"):
             found = [k for k in names if k in item]
             if len(found) != 1:
                 raise c.fail(key, item, f"set exactly one source ({', '.join(names)}); got "
                                         f"{' and '.join(found) if found else 'none'}")
             parts.append(_part(c, table[found[0]], item, key, base_dir))
-        return Environment(kind="composed", parts=parts, bounds_min=bounds[0] if bounds else None,
-                           bounds_size=bounds[1] if bounds else None, resolution=resolution)
+        return _composed(parts, bounds, resolution)
     if not kinds:
         raise c.fail("environment", env, f"no environment given; set exactly one of {', '.join(names)} "
                                          f"(or [[environment.part]] tables)")
@@ -348,9 +341,7 @@ def _environment(c: _Checker, value: Any, base_dir: Path) -> Environment:
         frame = {k: env[k] for k in ("bounds", "resolution") if k in env and k not in part_own}
         bounds, resolution = _frame_keys(c, frame)
         item = {k: v for k, v in env.items() if k not in frame}
-        part = _part(c, cls, item, "environment", base_dir)
-        return Environment(kind="composed", parts=[part], bounds_min=bounds[0] if bounds else None,
-                           bounds_size=bounds[1] if bounds else None, resolution=resolution)
+        return _composed([_part(c, cls, item, "environment", base_dir)], bounds, resolution)
     for k, v in env.items():
         if k not in own:
             raise c.fail(f"environment.{k}", v, f"unknown key for a {kind} environment; allowed: "
@@ -358,6 +349,25 @@ def _environment(c: _Checker, value: Any, base_dir: Path) -> Environment:
     src = cls.parse(c, env, "environment", base_dir, False)
     fields = {k: v for k, v in src.environment_fields().items() if k in Environment.__dataclass_fields__}
     return Environment(kind=kind, source=src, **fields)
+
+
+def _tables(c: _Checker, value: Any, key: str, empty: str) -> Iterator[tuple[str, dict]]:
+    """A non-empty list of tables -> (dotted key, table) each, checked one at a time as it is reached
+    (``empty``: the message when the list is empty)."""
+    items = c.list_(value, key)
+    if not items:
+        raise c.fail(key, items, empty)
+    for i, item in enumerate(items):
+        k = f"{key}[{i}]"
+        if not isinstance(item, dict):
+            raise c.fail(k, item, f"must be a table, got {type(item).__name__}")
+        yield k, item
+
+
+def _composed(parts: list, bounds: tuple | None, resolution: int | None) -> Environment:
+    """The composed environment: its parts, and environment.bounds (min, size) / resolution (None: default)."""
+    return Environment(kind="composed", parts=parts, bounds_min=bounds[0] if bounds else None,
+                       bounds_size=bounds[1] if bounds else None, resolution=resolution)
 
 
 def _frame_keys(c: _Checker, env: dict) -> tuple[tuple | None, int | None]:
@@ -371,7 +381,7 @@ def _frame_keys(c: _Checker, env: dict) -> tuple[tuple | None, int | None]:
     return bounds, resolution
 
 
-def _part(c: _Checker, cls: type, item: dict, key: str, base_dir: Path):
+def _part(c: _Checker, cls: type[Source], item: dict, key: str, base_dir: Path):
     """One part (an [[environment.part]] table, or the single form with `place`): source, units, place."""
     from .sources import UNITS, parse_place
     from .sources.compose import Part

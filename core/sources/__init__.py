@@ -22,16 +22,23 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
 from ..grid import GridError, VoxelGrid
 
-__all__ = ["Source", "Frame", "Place", "UNITS", "sources", "get_source", "sniff", "parse_place"]
+__all__ = ["Source", "Frame", "Place", "UNITS", "sources", "get_source", "sniff", "parse_place", "as_point",
+           "header_lines"]
 
 # metres per source unit (as core/mesh.py converts a mesh's)
 UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "inch": 0.0254}
+
+
+def as_point(v: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
+    """Three coordinates -> (x, y, z) floats; a ValueError if there are not exactly three."""
+    x, y, z = (float(a) for a in v)
+    return x, y, z
 
 
 @dataclass(frozen=True)
@@ -139,7 +146,7 @@ def parse_place(c: Any, value: Any, key: str) -> Place:
     else:
         m = np.eye(3)
     rot = tuple(tuple(float(v) for v in row) for row in m)
-    return Place(translate=tuple(float(v) for v in translate), rotation=rot, perm=_perm_of(rot))
+    return Place(translate=as_point(translate), rotation=rot, perm=_perm_of(rot))
 
 
 class Source:
@@ -220,6 +227,25 @@ def sniff(path: Path) -> type[Source] | None:
         if cls.sniff(path, head):
             return cls
     return None
+
+
+def header_lines(data: bytes, no_end: GridError,
+                 non_ascii: Callable[[bytes], GridError]) -> Iterator[tuple[str, int]]:
+    """The lines of a file's ASCII header, stripped, blank and ``#`` comment lines skipped, each with the
+    offset just after it. ``no_end``: raised when a line has no newline; ``non_ascii(raw line)``: the error
+    for a line that is not ASCII. The caller stops at its header's last line."""
+    pos = 0
+    while True:
+        end = data.find(b"\n", pos)
+        if end < 0:
+            raise no_end
+        try:
+            line = data[pos:end].decode("ascii").strip()
+        except UnicodeDecodeError:
+            raise non_ascii(data[pos:end]) from None
+        pos = end + 1
+        if line and not line.startswith("#"):
+            yield line, pos
 
 
 def solid_extent(occ: np.ndarray, translate: Sequence[float], voxel: float) -> list | None:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..grid import GridError, VoxelGrid, check_frame, check_memory, next_pow2
-from . import Frame, Place
+from . import Frame, Place, as_point
 
 
 @dataclass
@@ -63,7 +63,7 @@ def compose(parts: list[Part], bounds: tuple | None, resolution: int | None, fil
     check_frame(bounds[0], bounds[1], resolution, file, "environment.bounds.min", "environment.bounds.size")
     n = resolution
     check_memory(n ** 3, f"{file}: environment.resolution = {n}: a {n}^3 grid")
-    frame = Frame(tuple(float(v) for v in bounds[0]), float(bounds[1]), n)
+    frame = Frame(as_point(bounds[0]), float(bounds[1]), n)
     out = np.zeros((n, n, n), dtype=bool)
     for p in parts:
         notes.extend(p.source.rasterize(frame, p.units, p.place, out, f"{file}: {p.key}"))

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -24,11 +25,40 @@ def _placed_extent(occ: np.ndarray, origin, voxel: float, units: float, place: P
     return corners.min(axis=0), corners.max(axis=0)
 
 
-class BinvoxSource(Source):
+class _LatticeSource(Source):
+    """A grid file: one voxel lattice in its own frame, placed and resampled as a whole; sniffed by ``magic``."""
+
+    is_grid = True
+    magic: ClassVar[bytes] = b""  # the file's first bytes
+    path: Path
+
+    def _lattice(self) -> tuple[np.ndarray, Sequence[float] | np.ndarray, float]:
+        """(occupancy (a, b, c) bool, origin (3,) and voxel edge in source units) of the file, read once."""
+        raise NotImplementedError
+
+    def _summary(self) -> str:
+        """What the file holds, for the rasterize note."""
+        raise NotImplementedError
+
+    def extent(self, units: float, place: Place) -> tuple[np.ndarray, np.ndarray] | None:
+        occ, origin, voxel = self._lattice()
+        return _placed_extent(occ, origin, voxel, units, place)
+
+    def rasterize(self, frame: Frame, units: float, place: Place, out: np.ndarray, what: str) -> list[str]:
+        occ, origin, voxel = self._lattice()
+        note = resample_grid(occ, origin, voxel, units, place, frame, out, what)
+        return [f"{what}: {self.path.name}: {self._summary()}; {note}"]
+
+    @classmethod
+    def sniff(cls, path: Path, head: bytes) -> bool:  # noqa: ARG003  (signature fixed by Source.sniff)
+        return head.startswith(cls.magic)
+
+
+class BinvoxSource(_LatticeSource):
     name = "binvox"
     description = "a binvox v1/v2 voxel file (its own frame: translate, scale)"
     suffixes = (".binvox",)
-    is_grid = True
+    magic = b"#binvox"
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -52,21 +82,16 @@ class BinvoxSource(Source):
     def native_voxel(self, units):
         return self._read().voxel_size * units
 
-    def extent(self, units, place):
+    def _lattice(self):
         g = self._read()
-        return _placed_extent(g.occupancy, g.translate, g.voxel_size, units, place)
+        return g.occupancy, g.translate, g.voxel_size
 
-    def rasterize(self, frame: Frame, units: float, place: Place, out: np.ndarray, what: str) -> list[str]:
+    def _summary(self):
         g = self._read()
-        note = resample_grid(g.occupancy, g.translate, g.voxel_size, units, place, frame, out, what)
-        return [f"{what}: {self.path.name}: {g.resolution}^3, {g.solid} SOLID; {note}"]
+        return f"{g.resolution}^3, {g.solid} SOLID"
 
     @classmethod
-    def sniff(cls, path, head):  # noqa: ARG003  (signature fixed by Source.sniff)
-        return head.startswith(b"#binvox")
-
-    @classmethod
-    def info(cls, path):
+    def info(cls, path: Path) -> dict[str, Any]:
         grid, note = read_binvox(path, memory_limit=grid_memory_limit())
         facts: dict[str, Any] = {"format": "binvox", "resolution": grid.resolution, "solid": grid.solid,
                                  "translate": grid.translate.tolist(), "scale": grid.scale,
@@ -78,12 +103,12 @@ class BinvoxSource(Source):
         return facts
 
 
-class NpySource(Source):
+class NpySource(_LatticeSource):
     name = "npy"
     description = "a .npy bool/int array [x, y, z] with translate and voxel_size (metres, or units)"
     keys = ("translate", "voxel_size")
     suffixes = (".npy",)
-    is_grid = True
+    magic = b"\x93NUMPY"
 
     def __init__(self, path: Path, translate, voxel_size: float) -> None:
         self.path, self.translate, self.voxel_size = path, translate, voxel_size
@@ -112,17 +137,12 @@ class NpySource(Source):
     def native_voxel(self, units):
         return self.voxel_size * units
 
-    def extent(self, units, place):
-        return _placed_extent(self._read(), self.translate, self.voxel_size, units, place)
+    def _lattice(self):
+        return self._read(), self.translate, self.voxel_size
 
-    def rasterize(self, frame, units, place, out, what):
+    def _summary(self):
         arr = self._read()
-        note = resample_grid(arr, self.translate, self.voxel_size, units, place, frame, out, what)
-        return [f"{what}: {self.path.name}: shape {tuple(arr.shape)}, {int(np.count_nonzero(arr))} SOLID; {note}"]
-
-    @classmethod
-    def sniff(cls, path, head):  # noqa: ARG003  (signature fixed by Source.sniff)
-        return head.startswith(b"\x93NUMPY")
+        return f"shape {tuple(arr.shape)}, {int(np.count_nonzero(arr))} SOLID"
 
     @classmethod
     def info(cls, path):

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..grid import GridError, VoxelGrid, check_memory, grid_memory_limit, next_pow2, reduce_to
-from . import Source
+from . import Source, header_lines
 from .raster import resample_grid
 
 _DEPTH = 16
@@ -63,21 +63,13 @@ def _header(path, data: bytes, magic: bytes, what: str) -> tuple[int, float, byt
         hint = next((f": it is a {w} file (name it {w})" for m, w in other.items() if m != magic
                      and data.startswith(m)), f" (not a {what} file)")
         raise _err(path, f"bad header: the first line is not {magic.decode()!r}{hint}")
-    pos, tid, size, res = 0, None, None, None
-    while True:
-        end = data.find(b"\n", pos)
-        if end < 0:
-            raise _err(path, "bad header: no 'data' line")
-        try:
-            line = data[pos:end].decode("ascii").strip()
-        except UnicodeDecodeError:
-            raise _err(path, "bad header: non-ASCII bytes before 'data'") from None
-        pos = end + 1
-        if not line or line.startswith("#"):
-            continue
+    tid, size, res, body = None, None, None, b""
+    for line, pos in header_lines(data, _err(path, "bad header: no 'data' line"),
+                                  lambda _raw: _err(path, "bad header: non-ASCII bytes before 'data'")):
         key, _, val = line.partition(" ")
         val = val.strip()
         if key == "data":
+            body = data[pos:]
             break
         try:
             if key == "id":
@@ -96,19 +88,31 @@ def _header(path, data: bytes, magic: bytes, what: str) -> tuple[int, float, byt
         raise _err(path, f"bad header: size {size!r}: missing or negative")
     if res is None or not (math.isfinite(res) and 1e-6 <= res <= 1e3):
         raise _err(path, f"bad header: res {res!r}: must be a finite resolution in metres (1e-6 .. 1e3)")
-    return size, res, data[pos:]
+    return size, res, body
 
 
-def read_bt(path: Path, limit: int | None = None) -> Tree:
+def _open(path: Path, magic: bytes, what: str, limit: int | None) -> tuple[int, float, bytes]:
+    """Read a .bt or .ot file (within the memory budget) and its header -> (size, res, body); a size-0 tree
+    must have no body."""
     limit = grid_memory_limit() if limit is None else limit
     data = Path(path).read_bytes()
     check_memory(len(data) * 40, f"{path}: reading the file", limit)
-    size, res, body = _header(path, data, _MAGIC, ".bt")
+    size, res, body = _header(path, data, magic, what)
+    if size == 0 and body:
+        raise _err(path, f"bad node count: size 0 but {len(body)} data bytes follow")
+    return size, res, body
+
+
+def _empty(res: float, logodds: np.ndarray | None = None, threshold: float | None = None) -> Tree:
+    """The tree of a size-0 file: no leaves."""
+    return Tree(np.zeros((0, 3), dtype=np.int64), np.zeros(0, np.int64), np.zeros(0, bool), res, 0,
+                logodds, threshold)
+
+
+def read_bt(path: Path, limit: int | None = None) -> Tree:
+    size, res, body = _open(path, _MAGIC, ".bt", limit)
     if size == 0:
-        if body:
-            raise _err(path, f"bad node count: size 0 but {len(body)} data bytes follow")
-        z = np.zeros((0, 3), dtype=np.int64)
-        return Tree(z, np.zeros(0, np.int64), np.zeros(0, bool), res, 0)
+        return _empty(res)
     if len(body) % 2 or len(body) == 0:
         raise _err(path, f"truncated: {len(body)} data bytes (two per inner node)")
     rec = np.frombuffer(body, dtype=np.uint8).reshape(-1, 2)
@@ -180,15 +184,9 @@ def read_ot(path: Path, threshold: float = 0.5, limit: int | None = None) -> Tre
     Strict: exactly ``size`` records of 5 bytes, the tree ending with the last one, no child below depth 16,
     every value finite. A node without children is a leaf; its occupancy is ``occupied_at(l, threshold)``.
     """
-    limit = grid_memory_limit() if limit is None else limit
-    data = Path(path).read_bytes()
-    check_memory(len(data) * 40, f"{path}: reading the file", limit)
-    size, res, body = _header(path, data, _MAGIC_OT, ".ot")
+    size, res, body = _open(path, _MAGIC_OT, ".ot", limit)
     if size == 0:
-        if body:
-            raise _err(path, f"bad node count: size 0 but {len(body)} data bytes follow")
-        z = np.zeros((0, 3), dtype=np.int64)
-        return Tree(z, np.zeros(0, np.int64), np.zeros(0, bool), res, 0, np.zeros(0, np.float32), threshold)
+        return _empty(res, np.zeros(0, np.float32), threshold)
     if len(body) < 5 * size:
         raise _err(path, f"truncated: the header says size {size} (5 bytes per node), the data holds "
                          f"{len(body)} bytes")

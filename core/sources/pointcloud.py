@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..grid import GridError, check_memory, grid_memory_limit
-from . import Frame, Place, Source
+from . import Frame, Place, Source, header_lines
 from .raster import mark_aabbs, slack
 
 _PCD_TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "<u1", ("U", 2): "<u2", ("U", 4): "<u4",
@@ -56,30 +57,73 @@ def _finite(path, xyz: np.ndarray, origin, fmt: str) -> Cloud:
     return Cloud(pts, np.asarray(origin, dtype=float), int(len(xyz) - ok.sum()), fmt, len(xyz))
 
 
+@dataclass
+class _PcdLayout:
+    """A PCD header, validated: per field its name, SIZE, TYPE, COUNT; the point count, viewpoint and DATA."""
+
+    fields: list[str]
+    sizes: list[int]
+    types: list[str]
+    counts: list[int]
+    npts: int
+    viewpoint: list[float]
+    mode: str  # "ascii", "binary" or "binary_compressed"
+
+    @property
+    def row(self) -> int:
+        """Bytes per point."""
+        return sum(s * c for s, c in zip(self.sizes, self.counts, strict=True))
+
+    @property
+    def xyz(self) -> list[int]:
+        """The indices of the x, y and z fields."""
+        return [self.fields.index(f) for f in ("x", "y", "z")]
+
+    def dtype(self) -> np.dtype:
+        """One binary record: field i is ``f{i}``, its type and COUNT."""
+        return np.dtype([(f"f{i}", _PCD_TYPES[(t, s)], (c,))
+                         for i, (t, s, c) in enumerate(zip(self.types, self.sizes, self.counts, strict=True))])
+
+
 def read_pcd(path: Path, limit: int | None = None) -> Cloud:
     """A PCD v0.5-0.7 file (DATA ascii, binary or binary_compressed)."""
     limit = grid_memory_limit() if limit is None else limit
     data = Path(path).read_bytes()
     check_memory(len(data), f"{path}: reading the file", limit)
+    header, pos = _pcd_header(path, data)
+    lay = _pcd_layout(path, header)
+    check_memory(lay.npts * (lay.row + 48), f"{path}: {lay.npts} points", limit)
+    body = data[pos:]
+    extra = ""
+    if lay.mode == "ascii":
+        xyz = _pcd_ascii(path, body, lay)
+    elif lay.mode == "binary":
+        xyz = _pcd_binary(path, body, lay)
+    else:
+        xyz, extra = _pcd_compressed(path, body, lay)
+    cloud = _finite(path, xyz, lay.viewpoint[:3], f"pcd ({lay.mode})")
+    cloud.notes = [extra] if extra else []
+    return cloud
+
+
+def _pcd_header(path: Path, data: bytes) -> tuple[dict[str, list[str]], int]:
+    """The header lines up to DATA: keyword -> its values, and the offset of the body."""
     header: dict[str, list[str]] = {}
-    pos = 0
-    while "DATA" not in header:
-        end = data.find(b"\n", pos)
-        if end < 0:
-            raise _err(path, "bad PCD header: no DATA line")
-        try:
-            line = data[pos:end].decode("ascii").strip()
-        except UnicodeDecodeError:
-            raise _err(path, f"bad PCD header: non-ASCII bytes in line {data[pos:end][:40]!r}") from None
-        pos = end + 1
-        if not line or line.startswith("#"):
-            continue
+    for line, pos in header_lines(data, _err(path, "bad PCD header: no DATA line"),
+                                  lambda raw: _err(path, f"bad PCD header: non-ASCII bytes in line {raw[:40]!r}")):
         key, *vals = line.split()
         if key not in _PCD_KEYS:
             raise _err(path, f"bad PCD header: unknown keyword {key[:30]!r}")
         if key in header:
             raise _err(path, f"bad PCD header: {key} given twice")
         header[key] = vals
+        if key == "DATA":
+            return header, pos
+    raise AssertionError("header_lines ends only by raising")  # unreachable: it raises at the end of the data
+
+
+def _pcd_layout(path: Path, header: dict[str, list[str]]) -> _PcdLayout:
+    """Check the header's keywords against each other (counts, types, the x y z fields, VIEWPOINT, DATA)."""
     for key in ("FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT", "POINTS"):
         if key not in header:
             raise _err(path, f"bad PCD header: {key} missing")
@@ -106,11 +150,9 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
     for f in ("x", "y", "z"):
         if f not in fields:
             raise _err(path, f"no {f} field (FIELDS {' '.join(fields)[:60]})")
-    dts = []
     for f, s, t, c in zip(fields, sizes, types, counts, strict=True):
         if (t, s) not in _PCD_TYPES or c < 1:
             raise _err(path, f"bad PCD header: field {f[:20]!r}: TYPE {t[:5]} SIZE {s} COUNT {c} not supported")
-        dts.append((f"f{len(dts)}", _PCD_TYPES[(t, s)], (c,)))
     for f in ("x", "y", "z"):
         i = fields.index(f)
         if counts[i] != 1 or types[i] != "F":
@@ -126,67 +168,74 @@ def read_pcd(path: Path, limit: int | None = None) -> Cloud:
     mode = header["DATA"]
     if len(mode) != 1 or mode[0] not in ("ascii", "binary", "binary_compressed"):
         raise _err(path, f"bad PCD header: DATA {' '.join(mode)[:30]!r}: ascii, binary or binary_compressed")
-    mode = mode[0]
+    return _PcdLayout(fields, sizes, types, counts, npts, vp, mode[0])
+
+
+def _pcd_ascii(path: Path, body: bytes, lay: _PcdLayout) -> np.ndarray:
+    """DATA ascii: whitespace-separated values, COUNT per field, point after point -> (N, 3) x y z."""
+    tokens = body.split()
+    npts, per = lay.npts, sum(lay.counts)
+    if len(tokens) != npts * per:
+        raise _err(path, f"wrong counts: {len(tokens)} values, POINTS {npts} x {per} per point expected")
+    offs = np.cumsum([0] + lay.counts)
+    try:
+        vals = np.array([float(t) for t in tokens], dtype=np.float64).reshape(npts, per) if npts else \
+            np.zeros((0, per))
+    except ValueError:
+        raise _err(path, "ascii data: a value is not a number") from None
+    return vals[:, [offs[i] for i in lay.xyz]]
+
+
+def _pcd_binary(path: Path, body: bytes, lay: _PcdLayout) -> np.ndarray:
+    """DATA binary: packed records, one per point -> (N, 3) x y z."""
+    npts, row = lay.npts, lay.row
+    if len(body) != npts * row:
+        raise _err(path, f"truncated or wrong counts: {len(body)} data bytes, POINTS {npts} x {row} "
+                         f"bytes expected")
+    rec = np.frombuffer(body, dtype=lay.dtype())
+    return np.stack([rec[f"f{i}"][:, 0].astype(np.float64) for i in lay.xyz], axis=1)
+
+
+def _pcd_compressed(path: Path, body: bytes, lay: _PcdLayout) -> tuple[np.ndarray, str]:
+    """DATA binary_compressed: two uint32 sizes, then one LZF block holding the fields column after column
+    -> (N, 3) x y z and a note (bytes after the block, ignored) or ""."""
+    npts, row = lay.npts, lay.row
     extra = ""
-    row = sum(s * c for s, c in zip(sizes, counts, strict=True))
-    check_memory(npts * (row + 48), f"{path}: {npts} points", limit)
-    body = data[pos:]
-    ix = [fields.index(f) for f in ("x", "y", "z")]
-    if mode == "ascii":
-        tokens = body.split()
-        per = sum(counts)
-        if len(tokens) != npts * per:
-            raise _err(path, f"wrong counts: {len(tokens)} values, POINTS {npts} x {per} per point expected")
-        offs = np.cumsum([0] + counts)
-        try:
-            vals = np.array([float(t) for t in tokens], dtype=np.float64).reshape(npts, per) if npts else \
-                np.zeros((0, per))
-        except ValueError:
-            raise _err(path, "ascii data: a value is not a number") from None
-        xyz = vals[:, [offs[i] for i in ix]]
-    elif mode == "binary":
-        if len(body) != npts * row:
-            raise _err(path, f"truncated or wrong counts: {len(body)} data bytes, POINTS {npts} x {row} "
-                             f"bytes expected")
-        rec = np.frombuffer(body, dtype=np.dtype(dts))
-        xyz = np.stack([rec[f"f{i}"][:, 0].astype(np.float64) for i in ix], axis=1)
+    if len(body) < 8:
+        raise _err(path, "truncated: the compressed block's sizes are missing")
+    csize, usize = (int(v) for v in np.frombuffer(body[:8], dtype="<u4"))
+    if usize != npts * row:
+        raise _err(path, f"wrong counts: the compressed block holds {usize} bytes, POINTS {npts} x {row} "
+                         f"bytes expected")
+    if csize > len(body) - 8:
+        raise _err(path, f"truncated: the compressed block has {len(body) - 8} bytes, the header says {csize}")
+    if csize < len(body) - 8:  # PCL writes past the block (its reader ignores the rest), so do we
+        extra = f"{len(body) - 8 - csize} bytes after the compressed block ignored (as PCL does)"
+    body = body[:8 + csize]
+    try:
+        import lzf
+    except ImportError:
+        raise _err(path, "binary_compressed PCD needs the lzf module: pip install 'voxcegar[pointcloud]'") from None
+    if usize == 0:
+        raw = b""
     else:
-        if len(body) < 8:
-            raise _err(path, "truncated: the compressed block's sizes are missing")
-        csize, usize = (int(v) for v in np.frombuffer(body[:8], dtype="<u4"))
-        if usize != npts * row:
-            raise _err(path, f"wrong counts: the compressed block holds {usize} bytes, POINTS {npts} x {row} "
-                             f"bytes expected")
-        if csize > len(body) - 8:
-            raise _err(path, f"truncated: the compressed block has {len(body) - 8} bytes, the header says {csize}")
-        if csize < len(body) - 8:  # PCL writes past the block (its reader ignores the rest), so do we
-            extra = f"{len(body) - 8 - csize} bytes after the compressed block ignored (as PCL does)"
-        body = body[:8 + csize]
         try:
-            import lzf
-        except ImportError:
-            raise _err(path, "binary_compressed PCD needs the lzf module: pip install 'voxcegar[pointcloud]'") from None
-        if usize == 0:
-            raw = b""
-        else:
-            try:
-                raw = lzf.decompress(body[8:], usize)
-            except Exception as exc:
-                raise _err(path, f"the compressed block does not decompress: {exc}") from None
-            if raw is None or len(raw) != usize:
-                raise _err(path, f"the compressed block does not decompress to its stated {usize} bytes")
-        # column-major: each field's values for all points, one after the other
-        cols, off = [], 0
-        for i, (s, c) in enumerate(zip(sizes, counts, strict=True)):
-            n_b = npts * s * c
-            if i in ix:
-                cols.append((i, np.frombuffer(raw[off:off + n_b], dtype=_PCD_TYPES[(types[i], s)])))
-            off += n_b
-        by = dict(cols)
-        xyz = np.stack([by[i].astype(np.float64) for i in ix], axis=1) if npts else np.zeros((0, 3))
-    cloud = _finite(path, xyz, vp[:3], f"pcd ({mode})")
-    cloud.notes = [extra] if extra else []
-    return cloud
+            raw = lzf.decompress(body[8:], usize)
+        except Exception as exc:
+            raise _err(path, f"the compressed block does not decompress: {exc}") from None
+        if raw is None or len(raw) != usize:
+            raise _err(path, f"the compressed block does not decompress to its stated {usize} bytes")
+    # column-major: each field's values for all points, one after the other
+    ix = lay.xyz
+    by: dict[int, np.ndarray] = {}
+    off = 0
+    for i, (s, c) in enumerate(zip(lay.sizes, lay.counts, strict=True)):
+        n_b = npts * s * c
+        if i in ix:
+            by[i] = np.frombuffer(raw[off:off + n_b], dtype=_PCD_TYPES[(lay.types[i], s)])
+        off += n_b
+    xyz = np.stack([by[i].astype(np.float64) for i in ix], axis=1) if npts else np.zeros((0, 3))
+    return xyz, extra
 
 
 def read_ply(path: Path, limit: int | None = None) -> Cloud:
@@ -253,6 +302,7 @@ class PointCloudSource(Source):
     keys = ("bounds", "resolution", "margin", "unknown", "origin", "crop")
     part_keys = ("margin", "unknown", "origin", "crop")
     suffixes = (".pcd", ".xyz", ".txt", ".pts")
+    path: Path
 
     def __init__(self, path, margin=None, unknown="free", origin=None, crop=False, bounds=None,
                  resolution=None) -> None:
@@ -342,7 +392,7 @@ class PointCloudSource(Source):
         return path.suffix.lower() in cls.suffixes
 
     @classmethod
-    def info(cls, path):
+    def info(cls, path: Path) -> dict[str, Any]:
         cl = read_cloud(path)
         facts: dict[str, Any] = {"format": cl.format, "points": cl.total, "finite": len(cl.points),
                                  "skipped_nonfinite": cl.skipped, "origin": cl.origin.tolist()}

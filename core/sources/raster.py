@@ -108,13 +108,21 @@ def mark_box_exact(out: np.ndarray, frame: Frame, lo: Sequence[Fraction], hi: Se
     out[x0:x1 + 1, y0:y1 + 1, z0:z1 + 1] = True
 
 
+def _axes(place: Place, what: str) -> tuple:
+    """``place.perm`` (a signed axis permutation), for the exact paths; a general rotation has none."""
+    if place.perm is None:
+        raise ValueError(f"{what}: the placement is a general rotation, not a signed axis permutation")
+    return place.perm
+
+
 def place_box_exact(place: Place, units: float, lo: Sequence[float], hi: Sequence[float]
                     ) -> tuple[list[Fraction], list[Fraction]]:
     """A box (source units) placed by a signed axis permutation, in exact rationals (world metres)."""
+    perm = _axes(place, "place_box_exact")
     u = _frac(units)
     wlo, whi = [], []
     for a in range(3):
-        s, sign = place.perm[a]
+        s, sign = perm[a]
         ta = _frac(place.translate[a])
         x0, x1 = sign * u * _frac(lo[s]) + ta, sign * u * _frac(hi[s]) + ta
         wlo.append(min(x0, x1))
@@ -128,8 +136,8 @@ def box_corners(lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
                      for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float)
 
 
-def resample_grid(occ: np.ndarray, origin: Sequence[float], voxel: float, units: float, place: Place,
-                  frame: Frame, out: np.ndarray, what: str) -> str:
+def resample_grid(occ: np.ndarray, origin: Sequence[float] | np.ndarray, voxel: float, units: float,
+                  place: Place, frame: Frame, out: np.ndarray, what: str) -> str:
     """OR a placed source lattice into ``out`` conservatively; returns a note saying which path was taken.
 
     occ : (a, b, c) bool, source voxel (i, j, k) spans ``origin + [i, i+1] * voxel`` (source units) per axis.
@@ -170,17 +178,18 @@ def resample_grid(occ: np.ndarray, origin: Sequence[float], voxel: float, units:
             f"rotation) into the {n}^3 grid")
 
 
-def _resample_aligned(crop: np.ndarray, origin: Sequence[float], voxel: float, units: float, place: Place,
-                      frame: Frame, out: np.ndarray, what: str, lo_i: list[int]) -> str:
+def _resample_aligned(crop: np.ndarray, origin: Sequence[float] | np.ndarray, voxel: float, units: float,
+                      place: Place, frame: Frame, out: np.ndarray, what: str, lo_i: list[int]) -> str:
     n = frame.resolution
     per = Fraction(n) / _frac(frame.size)
     u, w = _frac(units), _frac(voxel)
     # world axis a takes source axis s (sign): transpose and flip the source so its axes are the world's
-    srcs = [place.perm[a][0] for a in range(3)]
+    perm = _axes(place, "_resample_aligned")
+    srcs = [perm[a][0] for a in range(3)]
     arr = np.transpose(crop, srcs)
     spans = []
     for a in range(3):
-        s, sign = place.perm[a]
+        s, sign = perm[a]
         ta, fa = _frac(place.translate[a]), _frac(frame.translate[a])
         m = crop.shape[s]
         bounds = [(sign * u * (_frac(origin[s]) + (lo_i[s] + i) * w) + ta - fa) * per for i in range(m + 1)]
