@@ -216,8 +216,9 @@ def verdict_text(report: dict[str, Any]) -> str:
         i, j = k["segment_pose"]
         at = f"pose {i} of {k['segment_poses']}" if i == j else f"between poses {i} and {j} of {k['segment_poses']}"
         where += f", {k['segment_distance']:.3g} m along it ({at})"
-    depth = (f"{_m(-k['distance'])} deep" if k["distance"] < 0 else
-             f"{_m(k['distance'])} from it" if k["distance"] > 0 else "touching")
+    # the depth is the contact step's deepest, not at the first contact point (there it is 0 by definition)
+    depth = (f"this step goes {_m(-k['distance'])} into it" if k["distance"] < 0 else
+             f"this step comes within {_m(k['distance'])} of it" if k["distance"] > 0 else "touching")
     return (f"UNSAFE: {who} {verb}: first contact on {where}, at "
             f"[{', '.join(f'{x:.3f}' for x in k['position'])}] m, {depth}")
 
