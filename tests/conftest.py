@@ -1,5 +1,7 @@
 import importlib
 import os
+import sys
+import subprocess
 import pathlib
 
 import pytest
@@ -11,6 +13,7 @@ os.environ["VOXCEGAR_PLUGINS"] = ""
 
 SHARED = pathlib.Path(__file__).resolve().parents[1].parent / "shared"
 EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
+EXE = pathlib.Path(sys.executable).parent / "voxcegar"
 EXTRAS = {"distributed": "dask", "dask": "dask", "cvc5": "cvc5", "trimesh": "mesh", "matplotlib": "figures",
           "plyfile": "pointcloud", "lzf": "pointcloud", "pyoctomap": "test", "pypcd4": "test"}
 
@@ -84,3 +87,11 @@ def require_backend(name: str):
             pytest.fail(f"backend {name} must be available under CI: {why}")
         pytest.skip(f"backend {name} not available: {why}")
     return cls
+
+
+def cli(*args, cwd=None, env=None, timeout=300):
+    """``voxcegar ARGS`` as a user runs it: the installed command in its own process, no shell, no stdin,
+    a time limit (the module when the command is not installed)."""
+    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
+    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, cwd=cwd, env=env,
+                          timeout=timeout, stdin=subprocess.DEVNULL)

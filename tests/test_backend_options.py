@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import EXAMPLES, require_backend
+from conftest import cli, EXAMPLES, require_backend
 from voxcegar.backends.bmc import BmcBackend
 from voxcegar.backends.explicit import ExplicitBackend
 from voxcegar.backends.smv import NuSMVBackend, NuXmvBackend
@@ -17,7 +15,6 @@ from voxcegar.core.backend import Backend
 from voxcegar.core.plugins import PluginError
 
 PP = EXAMPLES / "pick_and_place"
-EXE = Path(sys.executable).parent / "voxcegar"
 
 
 class _Typed(Backend):
@@ -29,12 +26,6 @@ class _Typed(Backend):
 
     def check(self, model, *, timeout=None, progress=None):  # pragma: no cover - never called
         raise NotImplementedError
-
-
-def cli(*args, timeout=300):
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL)
 
 
 @pytest.mark.parametrize("text,value", [

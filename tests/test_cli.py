@@ -3,20 +3,12 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-from conftest import EXAMPLES
+from conftest import EXE, cli, EXAMPLES
 
 PP = EXAMPLES / "pick_and_place"
-EXE = Path(sys.executable).parent / "voxcegar"
-
-
-def cli(*args, cwd=None, timeout=300):
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, cwd=cwd,
-                          timeout=timeout, stdin=subprocess.DEVNULL)
 
 
 def one_line_error(p):

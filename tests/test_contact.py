@@ -4,15 +4,13 @@ motion refinement of the pose graph, and the contact the report shows."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import textwrap
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from conftest import EXAMPLES
+from conftest import cli, EXAMPLES
 from voxcegar.core.contact import first_contact, first_contact_t, segment_box_distance
 from voxcegar.core.geometry import Stencil
 from voxcegar.core.motion import build_pose_graph
@@ -125,11 +123,6 @@ def test_split_around_halves_the_inflation_and_keeps_ids():
         seen.append(p)
     assert np.allclose(g.positions[seen[-1]], [1, 1, 0])
     assert np.max(np.linalg.norm(np.diff(g.positions[seen], axis=0), axis=1)) <= 0.25 + 1e-12
-
-
-def cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-I", "-m", "voxcegar.core.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=600, cwd=cwd)
 
 
 def test_the_example_contact_is_real_and_located(tmp_path):

@@ -9,25 +9,16 @@ README's screenshot (docs/report.png) from the collision example's page.
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import EXAMPLES, missing, need
+from conftest import cli, EXAMPLES, missing, need
 
 PP = EXAMPLES / "pick_and_place"
-EXE = Path(sys.executable).parent / "voxcegar"
 ROOT = Path(__file__).resolve().parents[1]
 HOSTILE = "</script><img src=x onerror=\"document.body.setAttribute('data-pwned','1')\">'\"&amp; <b>"
-
-
-def cli(*args, timeout=300):
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL)
 
 
 def browser():

@@ -1,21 +1,11 @@
 """CI outputs: --junit (one test case per scenario), several scenarios and globs, --format json."""
 
 import json
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
-from conftest import EXAMPLES
+from conftest import cli, EXAMPLES
 
 PP = EXAMPLES / "pick_and_place"
-EXE = Path(sys.executable).parent / "voxcegar"
-
-
-def cli(*args, timeout=300):
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL)
 
 
 def test_junit_one_case_per_scenario_worst_exit_code(tmp_path):

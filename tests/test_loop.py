@@ -18,22 +18,7 @@ from voxcegar.core.loop import load_problem, run
 from voxcegar.core.model import TRUE
 from voxcegar.core.refine import RefinePlan, Refiner
 from voxcegar.core.result import CheckResult, Verdict
-
-# one obstacle block in a 1.6 m cell; the gripper drives straight into it
-WALL = """
-    name = "into a block"
-    [environment]
-    boxes = [{min = [0.85, 0.85, 0.85], max = [1.6, 1.6, 1.6]}]
-    bounds = {min = [0.0, 0.0, 0.0], size = 1.6}
-    resolution = 16
-    [robot]
-    radius = 0.04
-    [motion]
-    step = 0.02
-    [[motion.segment]]
-    name = "in"
-    waypoints = [[0.2, 0.2, 0.2], [1.2, 1.2, 1.2]]
-"""
+from workflow import WALL
 
 # a small block in the middle of the Base-2 leaf it makes SOLID; the gripper passes that leaf's face
 # 2 cm away, far from the block: the first counterexample is spurious (SAFE at Max 16)

@@ -16,8 +16,8 @@ from voxcegar.core.environment import load_grid
 from voxcegar.core.grid import GridError, VoxelGrid
 from voxcegar.core.mesh import interior_voxels, surface_voxels, voxelize_mesh
 from voxcegar.core.scenario import ScenarioError, load_scenario
+from conftest import cli
 
-EXE = Path(sys.executable).parent / "voxcegar"
 MESHES = ("1002_tray_bottom.STL", "box.STL", "featuretype.STL", "teapot.stl")
 
 
@@ -334,12 +334,6 @@ def test_load_grid_dispatches_to_the_mesh(tmp_path, meshes):
 
 
 # --- the command line ------------------------------------------------------------------------------
-
-def cli(*args, env=None):
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, timeout=300,
-                          stdin=subprocess.DEVNULL, env=env)
-
 
 def one_line_error(p) -> str:
     assert p.returncode == 3, (p.returncode, p.stdout, p.stderr)

@@ -4,15 +4,13 @@ of geb079 at the map's own resolution, bad files (exit 3, one line) and a fuzz o
 from __future__ import annotations
 
 import random
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import need
+from conftest import cli, need
 from voxcegar.core.environment import load_grid
 from voxcegar.core.grid import GridError
 from voxcegar.core.result import Verdict
@@ -77,11 +75,6 @@ def test_corridor_is_safe_with_unknown_free_and_blocked_with_unknown_solid(tmp_p
     assert out.verdict is Verdict.UNSAFE and out.counterexample.real
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "voxcegar.core.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=120)
-
-
 def _bad(tmp_path, name, data: bytes) -> Path:
     p = tmp_path / name
     p.write_bytes(data)
@@ -99,7 +92,7 @@ def _bad(tmp_path, name, data: bytes) -> Path:
 ])
 def test_bad_files_are_exit_3_with_one_line(tmp_path, geb, mutate, words):
     p = _bad(tmp_path, "bad.bt", mutate(geb.read_bytes()))
-    r = _cli("info", p)
+    r = cli("info", p)
     assert r.returncode == 3, r.stderr
     assert r.stderr.count("\n") == 1 and words in r.stderr and str(p) in r.stderr and "Traceback" not in r.stderr
 

@@ -6,15 +6,13 @@ from __future__ import annotations
 
 import random
 import struct
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import need
+from conftest import cli, need
 from voxcegar.core.environment import load_grid
 from voxcegar.core.grid import GridError
 from voxcegar.core.scenario import ScenarioError, load_scenario
@@ -137,13 +135,8 @@ def test_threshold_errors(tmp_path, ot):
         load_scenario(_scenario(tmp_path, bt, "occupancy_threshold = 0.6", "b"))
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "voxcegar.core.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=120)
-
-
 def test_info_reads_ot(ot):
-    r = _cli("info", ot)
+    r = cli("info", ot)
     assert r.returncode == 0, r.stderr
     assert "octomap (.ot)" in r.stdout
 
@@ -166,7 +159,7 @@ def _body(data: bytes) -> int:
 def test_bad_files_are_exit_3_with_one_line(tmp_path, ot, mutate, words):
     p = tmp_path / "bad.ot"
     p.write_bytes(mutate(ot.read_bytes()))
-    r = _cli("info", p)
+    r = cli("info", p)
     assert r.returncode == 3, (r.stdout, r.stderr)
     assert r.stderr.count("\n") == 1 and words in r.stderr and str(p) in r.stderr and "Traceback" not in r.stderr
 

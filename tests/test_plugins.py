@@ -2,7 +2,7 @@
 
 import pytest
 
-from conftest import EXAMPLES
+from conftest import EXE, EXAMPLES
 from voxcegar.core import plugins
 from voxcegar.core.backend import Backend
 from voxcegar.core.hookspecs import hookimpl
@@ -135,7 +135,6 @@ from pathlib import Path  # noqa: E402
 
 from voxcegar.core import cli  # noqa: E402
 
-EXE = Path(sys.executable).parent / "voxcegar"
 
 
 def _registered(obj, name):

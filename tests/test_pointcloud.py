@@ -4,14 +4,12 @@ margin and unknown = "solid" ray casting on a synthetic cloud, bad files (exit 3
 from __future__ import annotations
 
 import random
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import need
+from conftest import cli, need
 from voxcegar.core.environment import load_grid
 from voxcegar.core.grid import GridError
 from voxcegar.core.scenario import load_scenario
@@ -88,11 +86,6 @@ def test_margin_and_unknown_solid_ray_casting(tmp_path):
     assert m.occupancy[2:5, 2:5, 2:5].all() and m.solid == 27
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "voxcegar.core.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=120)
-
-
 def test_bad_pcd_files_are_exit_3_one_line(tmp_path, scan):
     data = scan.read_bytes()
     body = data.index(b"binary_compressed\n") + len(b"binary_compressed\n")
@@ -105,7 +98,7 @@ def test_bad_pcd_files_are_exit_3_one_line(tmp_path, scan):
     for words, d in cases.items():
         p = tmp_path / "bad.pcd"
         p.write_bytes(d)
-        r = _cli("info", p)
+        r = cli("info", p)
         assert r.returncode == 3 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, (words, r.stderr)
         assert words in r.stderr, (words, r.stderr)
 

@@ -7,16 +7,16 @@ side of all four face planes, decided with 3x3 determinants in ``fractions.Fract
 from __future__ import annotations
 
 import subprocess
-import sys
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import EXE
 from test_sources_mesh_exact import clip_meets_box
 from voxcegar.core.mesh import interior_voxels
 
-EXE = Path(sys.executable).parent / "voxcegar"
 FACES = [(0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2)]  # outward for the vertex order used below
 
 

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-EXE = Path(sys.executable).parent / "voxcegar"
+from conftest import EXE
+
 
 ROBOT = """
 [robot]

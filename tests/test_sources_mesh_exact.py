@@ -8,16 +8,16 @@ is converted exactly, so the oracle has no rounding at all.
 from __future__ import annotations
 
 import subprocess
-import sys
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import EXE
+
 from voxcegar.core.mesh import surface_voxels
 
-EXE = Path(sys.executable).parent / "voxcegar"
 
 
 def clip_meets_box(tri, box_lo, box_hi) -> bool:

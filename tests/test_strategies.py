@@ -9,7 +9,7 @@ from conftest import EXAMPLES
 from voxcegar.core import plugins
 from voxcegar.core.refine import RefineContext, RefinePlan, Refiner
 from voxcegar.core.result import Verdict
-from workflow import problem_for, verify
+from workflow import WALL, problem_for, verify
 
 COLLISION = EXAMPLES / "pick_and_place" / "collision.toml"
 NEAR = EXAMPLES / "pick_and_place" / "near_miss.toml"
@@ -99,22 +99,6 @@ def test_near_miss_stays_safe_with_every_strategy():
         o = verify(NEAR, base=4, max_res=128, refine=s)
         assert o.verdict is Verdict.SAFE and o.proof == "complete", (s, o.reason)
         assert len(o.iterations) <= len(ref.iterations)
-
-
-WALL = """
-    name = "straight into a block"
-    [environment]
-    boxes = [{min = [0.85, 0.85, 0.85], max = [1.6, 1.6, 1.6], name = "block"}]  # SOLID at Max 16 from 0.8: one leaf at Base 2
-    bounds = {min = [0.0, 0.0, 0.0], size = 1.6}
-    resolution = 16
-    [robot]
-    radius = 0.04
-    [motion]
-    step = 0.02
-    [[motion.segment]]
-    name = "in"
-    waypoints = [[0.2, 0.2, 0.2], [1.2, 1.2, 1.2]]
-"""
 
 
 @pytest.fixture

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import EXAMPLES, need
+from conftest import cli as run_cli
 from voxcegar.core import cli, sweep
 from workflow import verify
 
@@ -22,19 +23,11 @@ COLLISION, NEAR, SAFE = PP / "collision.toml", PP / "near_miss.toml", PP / "safe
 SMALL = [2, 4, 8, 16]
 
 
-EXE = Path(sys.executable).parent / "voxcegar"
 
 
 def _read(path):
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
-
-
-def _cli(*args, cwd=None, timeout=300):
-    """The installed command as a user runs it: its own process, no shell, a time limit."""
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, cwd=cwd, timeout=timeout,
-                          stdin=subprocess.DEVNULL)
 
 
 @pytest.fixture(scope="module")
@@ -236,7 +229,7 @@ def test_cli_sweep_with_a_hostile_name_writes_csv_and_png(key, file_name, tmp_pa
     name = HOSTILE[key]
     scen = _scenario_named(tmp_path, name, file_name=file_name)
     out = tmp_path / "out"
-    p = _cli("sweep", scen, "--jobs", "2", "--output", out, "--quiet", timeout=300)
+    p = run_cli("sweep", scen, "--jobs", "2", "--output", out, "--quiet", timeout=300)
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
     stem = f"sweep_{Path(file_name).stem}"
@@ -285,7 +278,7 @@ def test_output_whose_csv_name_is_a_folder_is_exit_3(tmp_path, capsys):
 def test_cli_output_through_a_file_as_a_process(tmp_path):
     (tmp_path / "afile").write_text("")
     t0 = time.perf_counter()
-    p = _cli("sweep", COLLISION, "--output", tmp_path / "afile" / "sub", timeout=120)
+    p = run_cli("sweep", COLLISION, "--output", tmp_path / "afile" / "sub", timeout=120)
     assert p.returncode == 3, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and "afile" in p.stderr and "Traceback" not in p.stderr
     assert p.stdout == "" and time.perf_counter() - t0 < 60
@@ -317,7 +310,7 @@ def test_planted_module_in_the_working_directory_is_not_imported_by_cells(tmp_pa
     assert marker.is_file(), old.stderr
     marker.unlink()
     # the sweep, run from that folder: every cell finds voxcegar (editable install) and not the planted module
-    p = _cli("sweep", SAFE, "--max", "4", "--jobs", "2", "--output", tmp_path / "out", "--quiet", cwd=cwd)
+    p = run_cli("sweep", SAFE, "--max", "4", "--jobs", "2", "--output", tmp_path / "out", "--quiet", cwd=cwd)
     assert p.returncode == 0, p.stderr
     rows = _read(tmp_path / "out" / "sweep_safe.csv")
     assert sorted((int(r["base"]), int(r["max"])) for r in rows) == [(2, 4), (4, 4)]

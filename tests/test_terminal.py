@@ -1,19 +1,9 @@
 """The terminal: the verdict first in the cell's words, notes once before it, what next, wrote PATH."""
 
-import subprocess
-import sys
-from pathlib import Path
 
-from conftest import EXAMPLES
+from conftest import cli, EXAMPLES
 
 PP = EXAMPLES / "pick_and_place"
-EXE = Path(sys.executable).parent / "voxcegar"
-
-
-def cli(*args, timeout=300):
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "voxcegar.core.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL)
 
 
 def test_unsafe_in_segment_terms(tmp_path):

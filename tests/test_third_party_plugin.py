@@ -1,11 +1,13 @@
 """The worked third-party example (examples/plugins/voxcegar-whole-trace), installed with pip into the
 running environment and found through its entry point in the group `voxcegar`, never registered by hand."""
 
+import contextlib
 import importlib
 import importlib.metadata
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 
 import pytest
 
@@ -39,32 +41,38 @@ def _can_build_offline() -> bool:
         return v >= (70, 1)
 
 
-def _uninstall() -> None:
-    _pip("uninstall", "-y", DIST)
-    sys.modules.pop(MODULE, None)
+def _uninstall(dist: str = DIST, module: str = MODULE) -> None:
+    _pip("uninstall", "-y", dist)
+    sys.modules.pop(module, None)
     importlib.invalidate_caches()
 
 
-@pytest.fixture
-def installed(entry_points):
-    """pip-install the example (offline when the environment can build it; else pip builds it in isolation,
-    fetching setuptools from the configured index), let the plugin manager load entry points again (conftest
-    turns them off for every other test), and undo both. No network: a skip, a failure under CI."""
-    _uninstall()  # a leftover from an interrupted run
-    args = ["install", "--no-deps", "--no-input", str(PKG)]
+@contextlib.contextmanager
+def pip_installed(pkg, dist: str, module: str, entry_points) -> Iterator[None]:
+    """pip-install an example package (offline when the environment can build it; else pip builds it in
+    isolation, fetching setuptools from the configured index), let the plugin manager load entry points again
+    (conftest turns them off for every other test), and undo both. No network: a skip, a failure under CI."""
+    _uninstall(dist, module)  # a leftover from an interrupted run
+    args = ["install", "--no-deps", "--no-input", str(pkg)]
     p = _pip(*args[:1], "--no-build-isolation", *args[1:]) if _can_build_offline() else _pip(*args)
     if p.returncode != 0:
         tail = "\n".join((p.stdout + p.stderr).strip().splitlines()[-15:])
         if any(n in tail for n in NETWORK):
-            missing(f"pip could not fetch the build backend for {DIST}: {tail.splitlines()[-1]}")
-        pytest.fail(f"pip install {PKG} failed:\n{tail}")
+            missing(f"pip could not fetch the build backend for {dist}: {tail.splitlines()[-1]}")
+        pytest.fail(f"pip install {pkg} failed:\n{tail}")
     importlib.invalidate_caches()
     entry_points()  # every installed entry point, read again at the next lookup
     try:
         yield
     finally:
         plugins.reset()
-        _uninstall()
+        _uninstall(dist, module)
+
+
+@pytest.fixture
+def installed(entry_points):
+    with pip_installed(PKG, DIST, MODULE, entry_points):
+        yield
 
 
 def test_the_example_declares_an_entry_point_in_the_voxcegar_group():

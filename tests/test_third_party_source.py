@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import EXAMPLES, missing
-from test_third_party_plugin import NETWORK, _can_build_offline, _pip
+from conftest import EXAMPLES
+from test_third_party_plugin import pip_installed
 from voxcegar.core import plugins
 from voxcegar.core.environment import load_grid
 from voxcegar.core.result import Verdict
@@ -23,29 +23,10 @@ PKG = EXAMPLES / "plugins" / "voxcegar-sphere-source"
 DIST, MODULE, NAME = "voxcegar-sphere-source", "voxcegar_sphere_source", "sphere"
 
 
-def _uninstall() -> None:
-    _pip("uninstall", "-y", DIST)
-    sys.modules.pop(MODULE, None)
-    importlib.invalidate_caches()
-
-
 @pytest.fixture
 def installed(entry_points):
-    _uninstall()  # a leftover from an interrupted run
-    args = ["install", "--no-deps", "--no-input", str(PKG)]
-    p = _pip(*args[:1], "--no-build-isolation", *args[1:]) if _can_build_offline() else _pip(*args)
-    if p.returncode != 0:
-        tail = "\n".join((p.stdout + p.stderr).strip().splitlines()[-15:])
-        if any(n in tail for n in NETWORK):
-            missing(f"pip could not fetch the build backend for {DIST}: {tail.splitlines()[-1]}")
-        pytest.fail(f"pip install {PKG} failed:\n{tail}")
-    importlib.invalidate_caches()
-    entry_points()  # every installed entry point, read again at the next lookup
-    try:
+    with pip_installed(PKG, DIST, MODULE, entry_points):
         yield
-    finally:
-        plugins.reset()
-        _uninstall()
 
 
 def _scenario(tmp_path, waypoints, name="s", ball="sphere = [0.8, 0.8, 0.4]\nradius = 0.2\n"):

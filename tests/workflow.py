@@ -22,3 +22,20 @@ def verify(path, *, base, max_res, backend="explicit", refine="single", encoding
     r = refiner_obj or plugins.get_refiner(refine)()
     enc = plugins.get_encoding(encoding or type(b).preferred_encoding)()
     return run(problem, b, r, enc, base, paper_mode=paper_mode)
+
+
+# one obstacle block in a 1.6 m cell; the gripper drives straight into it (scenario text, dedent it)
+WALL = """
+    name = "straight into a block"
+    [environment]
+    boxes = [{min = [0.85, 0.85, 0.85], max = [1.6, 1.6, 1.6], name = "block"}]  # SOLID at Max 16 from 0.8: one leaf at Base 2
+    bounds = {min = [0.0, 0.0, 0.0], size = 1.6}
+    resolution = 16
+    [robot]
+    radius = 0.04
+    [motion]
+    step = 0.02
+    [[motion.segment]]
+    name = "in"
+    waypoints = [[0.2, 0.2, 0.2], [1.2, 1.2, 1.2]]
+"""
