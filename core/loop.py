@@ -33,6 +33,14 @@ from .scenario import Scenario
 MOTION_TOLERANCE = 1e-4
 
 
+@dataclass
+class NearMiss:
+    """Motion refinement cannot settle a near miss: why, and every pose as close (to set aside at once)."""
+
+    reason: str
+    grazing: list[int]
+
+
 class PrepareTimeout(Exception):
     """The time limit passed while preparing the problem (sampling, probe geometry, envelope)."""
 
@@ -54,7 +62,11 @@ class Problem:
     envelope: np.ndarray     # (m, 3) Max-res voxels some pose may touch
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
-    clearance: float = 0.0
+
+    @property
+    def clearance(self) -> float:
+        """Metres kept from every SOLID voxel (the stencil's: one place holds it)."""
+        return self.stencil.clearance
 
 
 def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) -> Problem:
@@ -94,7 +106,7 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) 
     if stencil.exact:
         notes.append(f"{len(stencil.exact)} pose row(s) use the exact sphere test where the sub-voxel one was loose "
                      f"against a SOLID voxel")
-    return Problem(scenario.name, grid, graph, stencil, envelope, notes, warnings, clearance)
+    return Problem(scenario.name, grid, graph, stencil, envelope, notes, warnings)
 
 
 def problem_from(scenario: Scenario, max_res: int | None, *, source: str, max_source: str | None = None,
@@ -158,7 +170,6 @@ class Outcome:
     proof: str | None = None
     reason: str | None = None
     counterexample: Counterexample | None = None
-    real_voxel: tuple[int, int, int] | None = None
     iterations: list[Iteration] = field(default_factory=list)
     refinements: int = 0
     motion_refinements: int = 0
@@ -171,6 +182,11 @@ class Outcome:
     @property
     def contact(self) -> Contact | None:
         return None if self.counterexample is None else self.counterexample.contact
+
+    @property
+    def real_voxel(self) -> tuple[int, int, int] | None:
+        """The contacted Max-res voxel of an UNSAFE outcome."""
+        return None if self.contact is None else self.contact.voxel
 
 
 def leaf_dict(abstraction: Abstraction, leaf) -> dict[str, Any]:
@@ -253,7 +269,6 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         at_max = cex.leaf.res == a.max_res
         if cex.real and (at_max or not paper_mode):
             out.verdict = Verdict.UNSAFE
-            out.real_voxel = cex.contact.voxel  # type: ignore[union-attr]
             return _finish(out, t0)
         if not at_max:
             step, why = _structural(refiner, a, cex, stencil, it)
@@ -265,7 +280,6 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                 continue
             if cex.real:  # paper mode: the strategy proved the hit cannot be refined away
                 out.verdict = Verdict.UNSAFE
-                out.real_voxel = cex.contact.voxel  # type: ignore[union-attr]
                 return _finish(out, t0)
             if not len(_solid_in_leaf(cex, a)):
                 return _finish(out, t0, reason=f"strategy {refiner.name!r} declared a spurious counterexample real "
@@ -273,14 +287,12 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                                                f"SOLID at Max-resolution")
         # a SOLID Max voxel is hit, but the exact robot does not touch it: refine the motion
         moved = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
-        if isinstance(moved, str):
-            why = moved
+        if isinstance(moved, NearMiss):
             if cex.pose in unresolved:
-                return _finish(out, t0, reason=why)
+                return _finish(out, t0, reason=moved.reason)
             # this pose and every other as close below the tolerance go aside at once, not one check each
-            aside = [cex.pose] + [q for q in _grazing_poses(graph, stencil, problem.grid, motion_tolerance)
-                                  if q not in unresolved and q != cex.pose]
-            _set_aside(aside, why, unresolved, stencil, problem.grid.occupancy, it)
+            aside = [cex.pose] + [q for q in moved.grazing if q not in unresolved and q != cex.pose]
+            _set_aside(aside, moved.reason, unresolved, stencil, problem.grid.occupancy, it)
             continue
         envelope = moved
         out.motion_refinements += sum(1 for m in it.motion if m["kind"] == "motion")
@@ -314,28 +326,6 @@ def _no_counterexample(out: Outcome, res: CheckResult, unresolved: dict[int, str
                 f"({len(unresolved)} such pose(s) left out)")
     out.verdict, out.proof = Verdict.SAFE, res.proof.value  # type: ignore[union-attr]  # SAFE has a proof
     return None
-
-
-def _grazing_poses(graph: PoseGraph, stencil: Stencil, g: VoxelGrid, tolerance: float) -> list[int]:
-    """Poses touching a SOLID voxel whose every step in or out stays within (0, tolerance] of contact
-    and is already as short as motion refinement cuts (no finer than the tolerance)."""
-    occ = g.occupancy
-    contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)
-    out = []
-    for p in _poses_touching_solid(stencil, occ).tolist():
-        steps = graph.edges_of([p])
-        if not steps:
-            continue
-        close = True
-        for (a, b) in steps:
-            pa, pb = graph.positions[a], graph.positions[b]
-            gap, _ = _edge_margin(stencil, g, pa, pb)
-            if not (contact_tol < gap <= tolerance and 0.5 * float(np.linalg.norm(pb - pa)) < 0.95 * tolerance + 1e-12):
-                close = False
-                break
-        if close:
-            out.append(p)
-    return out
 
 
 def _set_aside(poses: list[int], why: str, unresolved: dict[int, str], stencil: Stencil, occ: np.ndarray,
@@ -392,15 +382,15 @@ def _structural(refiner: Refiner, a: Abstraction, cex: Counterexample, stencil: 
 
 
 def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
-                   cex: Counterexample, it: Iteration, tolerance: float) -> np.ndarray | str:
+                   cex: Counterexample, it: Iteration, tolerance: float) -> np.ndarray | NearMiss:
     """Behavioural refinement after a SOLID Max voxel was hit without an exact contact; returns the
-    new envelope, or why it cannot go on.
+    new envelope, or the near miss it cannot settle.
 
     If the pose's sub-voxel test was loose there, its rows become exact. Else the motion is resampled,
-    once for the whole behaviour: every step whose half-length reaches its exact margin ``g`` (how far
-    its robot stays beyond radius + clearance from every SOLID voxel) is cut into parts shorter than
-    ``2 g``, so the inflation of every pose on it stays below ``g`` (docs/geometry.md). Steps with a
-    contact (``g <= 0``) into or out of the counterexample's pose are halved, so that pose progresses.
+    once for the whole behaviour: every step into or out of a pose touching a SOLID voxel is bisected
+    until each part's half-length is below 0.95 of its own exact margin (how far its robot stays beyond
+    radius + clearance from every SOLID voxel; docs/geometry.md). Steps with a contact into or out of the
+    counterexample's pose are halved, so that pose progresses.
     """
     g = problem.grid
     p = cex.pose
@@ -417,25 +407,30 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
     contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)
     budget = [MAX_POSES - graph.n_poses]
+    settled: dict[int, bool] = {}  # pose -> every step at it is as fine as the tolerance allows, and misses
     for (a, b) in graph.edges_of(hit_poses.tolist()):
         pa, pb = graph.positions[a], graph.positions[b]
         gap, voxel = _edge_margin(stencil, g, pa, pb)
         if p in (a, b) and gap < focus_gap:
             focus_gap, focus_voxel = gap, voxel
+        grazes = contact_tol < gap <= tolerance and 0.5 * float(np.linalg.norm(pb - pa)) < 0.95 * tolerance + 1e-12
+        for q in (a, b):
+            settled[q] = settled.get(q, True) and grazes
         if gap > contact_tol:
             cuts = _adaptive_cuts(stencil, g, pa, pb, gap, 0.0, 1.0, tolerance, budget)
             if cuts:
                 parts[(a, b)] = cuts
         elif p in (a, b) and 0.5 * float(np.linalg.norm(pb - pa)) > tolerance:
             parts[(a, b)] = 2  # a contact step at the pose: halve it, so the pose progresses
+    grazing = [q for q in hit_poses.tolist() if settled.get(q)]
     if budget[0] < 0:
-        return (f"motion refinement would need more than {MAX_POSES} poses to resolve the near misses around "
-                f"pose {p}")
+        return NearMiss(f"motion refinement would need more than {MAX_POSES} poses to resolve the near misses "
+                        f"around pose {p}", grazing)
     if not any(p in e for e in parts):
         seg = graph.segment_names[int(graph.segment_of[p])]
-        return (f"within {max(focus_gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} "
-                f"(Max-res voxel {list(focus_voxel)}): below the motion tolerance of {tolerance:g} m, so neither "
-                f"contact nor clearance can be shown")
+        return NearMiss(f"within {max(focus_gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} "
+                        f"(Max-res voxel {list(focus_voxel)}): below the motion tolerance of {tolerance:g} m, so "
+                        f"neither contact nor clearance can be shown", grazing)
     n_before = graph.n_poses
     new = graph.resample(parts)
     h2 = graph.inflation()
