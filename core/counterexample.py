@@ -83,8 +83,9 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
         for q in graph.successors[cex.pose]:
             if q == cex.pose:
                 continue
-            c = contact_of(poses + [q])
-            if c is not None and (best is None or (c.fraction, q) < best[:2]):
+            c = contact_of([cex.pose, q])  # the run before has no contact: only this step is new
+            if c is not None and c.step == 1 and (best is None or (c.fraction, q) < best[:2]):
+                c.step = len(steps)  # as a step of the whole run
                 best = (c.fraction, q, c)
         if best is not None:
             q, cex.contact = best[1], best[2]
