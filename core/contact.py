@@ -126,7 +126,9 @@ class Contact:
     distance   : metres, the least exact distance from the sphere's surface to that voxel along the step
                  (<= the clearance; negative when the sphere goes into the voxel)
     penetration: metres, radius + clearance minus the least exact centre-to-voxel distance (>= 0)
-    sphere     : which of the robot's spheres
+    sphere     : which of the robot's spheres (for an arm: of the link's cover, -1 when not a sphere)
+    part       : what touches, for an arm: the link (or payload) name; None for the gripper's spheres
+    config     : (D,) the configuration at first contact (an arm's joint values), or None
     """
 
     step: int
@@ -136,6 +138,8 @@ class Contact:
     distance: float
     penetration: float
     sphere: int
+    part: str | None = None
+    config: np.ndarray | None = None
 
 
 def solid_voxels_near(occupancy: np.ndarray, translate: np.ndarray, voxel_size: float,

@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from .abstraction import Abstraction, Leaf
-from .contact import Contact, first_contact
+from .body import Body
+from .contact import Contact
 from .geometry import Stencil
 from .model import Model, evaluate
 from .motion import PoseGraph
@@ -49,15 +50,23 @@ class Counterexample:
         return self.contact is not None
 
 
+def step_dict(graph: PoseGraph, p: int) -> dict[str, Any]:
+    """One step of a run as the report gives it: pose id, segment, position (metres), an arm's joints."""
+    out: dict[str, Any] = {"pose": p, "segment": graph.segment_names[int(graph.segment_of[p])],
+                           "position": [round(float(v), 6) for v in graph.positions[p]]}
+    if graph.joints is not None:
+        out["joints"] = [round(float(v), 9) for v in graph.joints[p]]
+    return out
+
+
 def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
-            abstraction: Abstraction) -> Counterexample:
+            abstraction: Abstraction, body: Body) -> Counterexample:
     """Read pose and probe from a replayed trace and locate the hit leaf."""
     pose_var = model.meta["pose_var"]
     steps: list[dict[str, Any]] = []
     for s in trace.steps:
         p = int(s[pose_var])
-        steps.append({"pose": p, "segment": graph.segment_names[int(graph.segment_of[p])],
-                      "position": [round(float(v), 6) for v in graph.positions[p]]})
+        steps.append(step_dict(graph, p))
     env = {n: np.int64(v) for n, v in trace.steps[-1].items()}
     probe = tuple(int(evaluate(model.defines[n], env, model)) for n in model.meta["probe_voxel"])
     leaf = abstraction.leaf_of(probe)  # type: ignore[arg-type]
@@ -66,12 +75,10 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     cex.sphere = int(trace.steps[-1][sph]) if sph else 0
     cex.max_voxels = stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy)
     g = abstraction.grid
-    spheres = list(zip(stencil.offsets_m, stencil.radii, strict=True))
     poses = [int(st["pose"]) for st in steps]
 
     def contact_of(run: list[int]) -> Contact | None:
-        return first_contact(graph.positions[run], spheres, stencil.clearance, g.occupancy, g.translate,
-                             g.voxel_size)
+        return body.first_contact(graph.configs[run], stencil.clearance, g.occupancy, g.translate, g.voxel_size)
 
     cex.contact = contact_of(poses)
     if cex.contact is not None and cex.contact.step < len(steps) - 1:
@@ -89,6 +96,5 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
                 best = (c.fraction, q, c)
         if best is not None:
             q, cex.contact = best[1], best[2]
-            cex.steps = steps + [{"pose": q, "segment": graph.segment_names[int(graph.segment_of[q])],
-                                  "position": [round(float(v), 6) for v in graph.positions[q]]}]
+            cex.steps = steps + [step_dict(graph, q)]
     return cex

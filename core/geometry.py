@@ -53,7 +53,7 @@ def _rho_threshold(rho: np.ndarray, q: int) -> np.ndarray:
 class Stencil:
     """The probe geometry shared by the model encoder, the loop and the refinement strategies.
 
-    The robot is S spheres, each at a fixed offset from the pose (translation only); P poses.
+    The robot is S spheres whose centres are given per pose (a gripper translating, or an arm's links); P poses.
 
     centre_voxel : (S, P, 3) int, Max-res voxel of each sphere centre, clamped to -(R+1)..M+R
                    (a centre farther out touches no voxel of the grid either way)
@@ -85,16 +85,31 @@ class Stencil:
     def build(cls, positions: np.ndarray, translate: np.ndarray, voxel_size: float, max_res: int,
               spheres: Spheres | float, inflation: np.ndarray | float, clearance: float = 0.0,
               q: int = SUBCELLS) -> Stencil:
-        """positions (P, 3) metres; translate (3,) metres; voxel_size metres (Max-res);
-        spheres: [(offset (3,) metres, radius metres), ...], or one radius for a sphere at the pose;
-        inflation: (P,) metres per pose (or one value for all), see ``PoseGraph.inflation``;
-        clearance: metres kept from every SOLID voxel."""
+        """A gripper of spheres translating with the pose: positions (P, 3) metres; translate (3,) metres;
+        voxel_size metres (Max-res); spheres: [(offset (3,) metres, radius metres), ...], or one radius for a
+        sphere at the pose; inflation: (P,) metres per pose (or one value for all), see
+        ``PoseGraph.inflation``; clearance: metres kept from every SOLID voxel."""
         if isinstance(spheres, (int, float)):
             spheres = [((0.0, 0.0, 0.0), float(spheres))]
         pos = np.asarray(positions, dtype=float).reshape(-1, 3)
-        infl = np.broadcast_to(np.asarray(inflation, dtype=float), (len(pos),))
+        offsets = np.asarray([o for o, _ in spheres], dtype=float).reshape(-1, 3)
         radii = np.array([float(r) for _, r in spheres])
-        rho = (radii[:, None] + clearance + infl[None, :]) / voxel_size                  # (S, P)
+        infl = np.broadcast_to(np.asarray(inflation, dtype=float), (len(pos),))
+        st = cls.from_centres(pos[None, :, :] + offsets[:, None, :], radii,
+                              np.broadcast_to(infl, (len(radii), len(pos))), translate, voxel_size, max_res,
+                              clearance, q)
+        st.offsets_m = [tuple(float(v) for v in off) for off in offsets]  # type: ignore[misc]
+        return st
+
+    @classmethod
+    def from_centres(cls, centres: np.ndarray, radii: np.ndarray, inflation: np.ndarray, translate: np.ndarray,
+                     voxel_size: float, max_res: int, clearance: float = 0.0, q: int = SUBCELLS) -> Stencil:
+        """Spheres whose centres differ per pose (an arm): centres (S, P, 3) metres in the world; radii (S,)
+        metres; inflation (S, P) metres per sphere and pose (``Body.inflation``)."""
+        radii = np.asarray(radii, dtype=float).reshape(-1)
+        cen = np.asarray(centres, dtype=float).reshape(len(radii), -1, 3)
+        infl = np.broadcast_to(np.asarray(inflation, dtype=float), cen.shape[:2])
+        rho = (radii[:, None] + clearance + infl) / voxel_size                                 # (S, P)
         rho_max = float(rho.max()) if rho.size else 0.0
         reach = int(np.ceil(rho_max)) + 1
         probes = (2 * reach + 1) ** 3
@@ -105,24 +120,33 @@ class Stencil:
         o = np.arange(-reach, reach + 1)[:, None]
         f = np.arange(q)[None, :]
         gap = np.maximum(0, np.maximum(o * q - (f + 1), f - (o + 1) * q))
-        st = cls(np.zeros((len(radii), 0, 3)), np.zeros((len(radii), 0, 3), dtype=np.int64),
-                 np.zeros((len(radii), 0, 3), dtype=np.int64), reach, (gap ** 2).ravel().astype(np.int64),
-                 np.zeros((len(radii), 0), dtype=np.int64), np.zeros((len(radii), 0)), max_res,
-                 [float(r) for r in radii], [tuple(float(v) for v in off) for off, _ in spheres],  # type: ignore[misc]
+        s = len(radii)
+        st = cls(np.zeros((s, 0, 3)), np.zeros((s, 0, 3), dtype=np.int64),
+                 np.zeros((s, 0, 3), dtype=np.int64), reach, (gap ** 2).ravel().astype(np.int64),
+                 np.zeros((s, 0), dtype=np.int64), np.zeros((s, 0)), max_res,
+                 [float(r) for r in radii], [(0.0, 0.0, 0.0)] * s,
                  float(clearance), float(voxel_size), np.asarray(translate, dtype=float), q)
-        st.add_poses(pos, infl)
+        st.add_poses(cen, infl)
         return st
 
     # ------------------------------------------------------------ building and changing rows
 
-    def add_poses(self, positions: np.ndarray, inflation: np.ndarray) -> None:
-        """Append poses (n, 3) metres with their inflation (n,) metres (their ids follow the last)."""
-        pos = np.asarray(positions, dtype=float).reshape(-1, 3)
-        c = (pos[None, :, :] + np.asarray(self.offsets_m, dtype=float)[:, None, :] - self.translate) / self.voxel_size
+    def _rows_inflation(self, inflation: np.ndarray, n: int) -> np.ndarray:
+        """(n,) or (S, n) metres -> (S, n)."""
+        return np.broadcast_to(np.asarray(inflation, dtype=float), (self.n_spheres, n))
+
+    def add_poses(self, centres: np.ndarray, inflation: np.ndarray) -> None:
+        """Append poses: sphere centres (S, n, 3) metres in the world (or pose points (n, 3) for a gripper
+        built with offsets) and their inflation (S, n) or (n,) metres; their ids follow the last."""
+        cen = np.asarray(centres, dtype=float)
+        if cen.ndim == 2:  # pose points of a translating gripper
+            cen = cen[None, :, :] + np.asarray(self.offsets_m, dtype=float)[:, None, :]
+        c = (cen - self.translate) / self.voxel_size
         cv = np.floor(c).astype(np.int64)
         sub = np.clip(np.floor((c - cv) * self.q).astype(np.int64), 0, self.q - 1)
         cv = np.clip(cv, -(self.probe_reach + 1), self.max_res + self.probe_reach)
-        rho = (np.asarray(self.radii)[:, None] + self.clearance + np.asarray(inflation, float)[None, :]) / self.voxel_size
+        infl = self._rows_inflation(inflation, cen.shape[1])
+        rho = (np.asarray(self.radii)[:, None] + self.clearance + infl) / self.voxel_size
         self.centre = np.concatenate([self.centre, c], axis=1)
         self.centre_voxel = np.concatenate([self.centre_voxel, cv], axis=1)
         self.subcell = np.concatenate([self.subcell, sub], axis=1)
@@ -130,9 +154,10 @@ class Stencil:
         self.threshold = np.concatenate([self.threshold, _rho_threshold(rho, self.q)], axis=1)
 
     def set_inflation(self, poses: np.ndarray, inflation: np.ndarray) -> None:
-        """New inflation (metres) for existing poses; it may only shrink (the reach stays)."""
+        """New inflation, (n,) or (S, n) metres, for existing poses; it may only shrink (the reach stays)."""
         poses = np.asarray(poses, dtype=np.int64)
-        rho = (np.asarray(self.radii)[:, None] + self.clearance + np.asarray(inflation, float)[None, :]) / self.voxel_size
+        infl = self._rows_inflation(inflation, len(poses))
+        rho = (np.asarray(self.radii)[:, None] + self.clearance + infl) / self.voxel_size
         self.rho[:, poses] = rho
         self.threshold[:, poses] = _rho_threshold(rho, self.q)
         for s in range(self.n_spheres):

@@ -199,12 +199,11 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
     """The plotly figure (as a dict) and facts about what it draws (for the page's notes)."""
     grid = problem.grid
     graph = problem.graph
-    rgraph = getattr(outcome, "graph", None) or graph
     stencil = getattr(outcome, "stencil", None) or problem.stencil
     vs, t = grid.voxel_size, np.asarray(grid.translate, dtype=float)
     offsets = np.asarray(stencil.offsets_m, dtype=float).reshape(-1, 3)
     radii = list(stencil.radii)
-    centres = (rgraph.positions[:, None, :] + offsets[None]).reshape(-1, 3)
+    centres = (t + stencil.centre * vs).reshape(-1, 3)  # every sphere at every pose, world metres
     reach = max(radii) + float(problem.clearance) + NEAR
     cell = cell_boxes(grid, centres, reach)
     fig = _Fig()
@@ -249,8 +248,13 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
                                     color="#ff2020", opacity=1.0, flatshading=True, name="contacted voxel",
                                     showlegend=True, hoverinfo="skip"))
             static += 1
-        for s_i, (off, r) in enumerate(zip(offsets, radii, strict=True)):
-            v, tri = _sphere_mesh(at - offsets[k["sphere"] if k else 0] + off, r)
+        real = getattr(outcome, "contact", None)
+        if real is not None and real.config is not None:  # an arm: its cover at the contact configuration
+            at_contact = problem.body.centres(np.asarray(real.config)[None])[:, 0, :]
+        else:
+            at_contact = at[None] - offsets[k["sphere"] if k else 0] + offsets
+        for s_i, (cen, r) in enumerate(zip(at_contact, radii, strict=True)):
+            v, tri = _sphere_mesh(cen, r)
             fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
                                     color="#ff7f0e", opacity=0.35, name="gripper at the contact",
                                     legendgroup="robot", showlegend=s_i == 0, hoverinfo="skip"))

@@ -19,6 +19,7 @@ from .abstraction import Abstraction, Snapshot
 from .counterexample import Counterexample, analyse
 from .contact import FLOAT_TOL, Contact
 from .backend import Backend
+from .body import Body, SphereBody
 from .encode import AbstractionView, Encoding, build_model
 from .geometry import Stencil, union_rows
 from .grid import VoxelGrid
@@ -60,6 +61,7 @@ class Problem:
     graph: PoseGraph
     stencil: Stencil
     envelope: np.ndarray     # (m, 3) Max-res voxels some pose may touch
+    body: Body = field(default_factory=lambda: SphereBody([((0.0, 0.0, 0.0), 0.0)]))
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
@@ -73,21 +75,20 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) 
     """Sample the motion and build the probe geometry against the Max grid ``grid``.
 
     ``deadline`` (time.perf_counter seconds): :class:`PrepareTimeout` when it passes."""
+    body = body_of(scenario)
     graph = build_pose_graph([(s.name, s.waypoints) for s in scenario.segments], scenario.start,
-                             scenario.next, scenario.step)
-    spacing = graph.max_spacing()
-    inflation = graph.inflation()
-    spheres = scenario.spheres or [((0.0, 0.0, 0.0), scenario.radius)]
+                             scenario.next, scenario.step, **body_sampling(body, scenario.step))
+    inflation = body.inflation(graph.configs, graph.edges(), graph.n_poses)                 # (S, P)
     clearance = float(getattr(scenario, "clearance", 0.0))
-    stencil = Stencil.build(graph.positions, grid.translate, grid.voxel_size, grid.resolution,
-                            list(spheres), inflation, clearance)
+    centres = body.centres(graph.configs)                                                   # (S, P, 3)
+    stencil = Stencil.from_centres(centres, body.radii, inflation, grid.translate, grid.voxel_size,
+                                   grid.resolution, clearance)
+    if isinstance(body, SphereBody):
+        stencil.offsets_m = [tuple(float(v) for v in o) for o in body.offsets]  # type: ignore[misc]
     warnings = list(scenario.warnings)
     lo, hi = grid.translate, grid.translate + grid.scale
-    out = np.zeros(graph.n_poses, dtype=bool)
-    for offset, r in spheres:
-        centre = graph.positions + np.asarray(offset)
-        reach = (r + clearance + inflation)[:, None]
-        out |= np.any((centre - reach < lo) | (centre + reach > hi), axis=1)
+    reach = (body.radii[:, None] + clearance + inflation)[..., None]
+    out = np.any((centres - reach < lo) | (centres + reach > hi), axis=(0, 2))
     if out.any():
         first = int(np.argmax(out))
         seg = graph.segment_names[int(graph.segment_of[first])]
@@ -97,16 +98,39 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) 
         envelope = stencil.envelope(occupancy=grid.occupancy, deadline=deadline)
     except TimeoutError:
         raise PrepareTimeout("preparing the probe geometry") from None
-    radii = ", ".join(f"{r:g}" for _, r in spheres)
-    notes = [f"{graph.n_poses} poses, largest spacing {spacing:.4f} m; {len(spheres)} sphere(s) of radius {radii} m, "
-             f"each inflated by half the longest step into or out of its pose (at most {spacing / 2:.4f} m) "
-             f"for the motion between poses"]
+    notes = [body_note(body, graph, inflation)]
     if clearance:
         notes.append(f"clearance {clearance:g} m: a distance of at most this from a SOLID voxel is a violation")
     if stencil.exact:
         notes.append(f"{len(stencil.exact)} pose row(s) use the exact sphere test where the sub-voxel one was loose "
                      f"against a SOLID voxel")
-    return Problem(scenario.name, grid, graph, stencil, envelope, notes, warnings)
+    return Problem(scenario.name, grid, graph, stencil, envelope, body, notes, warnings)
+
+
+def body_of(scenario: Scenario) -> Body:
+    """The robot of a validated scenario: an arm (``robot.urdf``) or the gripper of spheres."""
+    arm = getattr(scenario, "arm", None)
+    if arm is not None:
+        return arm
+    return SphereBody(scenario.spheres or [((0.0, 0.0, 0.0), scenario.radius)])
+
+
+def body_sampling(body: Body, step: float) -> dict[str, Any]:
+    """How the robot's segments are sampled (an arm: in joint space, by its motion bound)."""
+    sampling = getattr(body, "sampling", None)
+    return {} if sampling is None else sampling(step)
+
+
+def body_note(body: Body, graph: PoseGraph, inflation: np.ndarray) -> str:
+    """What the robot is, in the report's notes."""
+    most = float(inflation.max()) if inflation.size else 0.0
+    if isinstance(body, SphereBody):
+        radii = ", ".join(f"{r:g}" for r in body.radii)
+        return (f"{graph.n_poses} poses, largest spacing {graph.max_spacing():.4f} m; {body.n_spheres} sphere(s) of "
+                f"radius {radii} m, each inflated by half the longest step into or out of its pose (at most "
+                f"{most:.4f} m) for the motion between poses")
+    return (f"{graph.n_poses} poses; {body.describe()}; each sphere inflated by half its own longest motion bound "
+            f"into or out of its pose (at most {most:.4f} m) for the motion between poses")
 
 
 def problem_from(scenario: Scenario, max_res: int | None, *, source: str, max_source: str | None = None,
@@ -259,7 +283,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         except BackendError as exc:
             return _finish(out, t0, reason=f"backend {backend.name} gave a counterexample that does not "
                                            f"replay on the model: {exc}")
-        cex = analyse(model, trace, graph, stencil, a)
+        cex = analyse(model, trace, graph, stencil, a, problem.body)
         out.counterexample = cex
         it.length, it.pose, it.hit = cex.length, cex.pose, leaf_dict(a, cex.leaf)
         say("counterexample", {"iteration": it.index, "length": cex.length, "pose": cex.pose})
@@ -401,7 +425,9 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
         stencil.make_exact(loose)
         it.motion.append({"kind": "exact", "pose": p, "rows": len(loose)})
         return envelope  # exact rows touch fewer voxels: the envelope stays a cover
-    h = graph.inflation()
+    body = problem.body
+    cfg = graph.configs
+    h = body.inflation(cfg, graph.edges(), graph.n_poses)
     hit_poses = _poses_touching_solid(stencil, occ)
     parts: dict[tuple[int, int], int | list[float]] = {}
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
@@ -409,18 +435,19 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     budget = [MAX_POSES - graph.n_poses]
     settled: dict[int, bool] = {}  # pose -> every step at it is as fine as the tolerance allows, and misses
     for (a, b) in graph.edges_of(hit_poses.tolist()):
-        pa, pb = graph.positions[a], graph.positions[b]
-        gap, voxel = _edge_margin(stencil, g, pa, pb)
+        ca, cb = cfg[a], cfg[b]
+        gap, voxel = body.step_margin(ca, cb, stencil.clearance, g.occupancy, g.translate, g.voxel_size)
         if p in (a, b) and gap < focus_gap:
             focus_gap, focus_voxel = gap, voxel
-        grazes = contact_tol < gap <= tolerance and 0.5 * float(np.linalg.norm(pb - pa)) < 0.95 * tolerance + 1e-12
+        half = _half_bound(body, ca, cb)
+        grazes = contact_tol < gap <= tolerance and half < 0.95 * tolerance + 1e-12
         for q in (a, b):
             settled[q] = settled.get(q, True) and grazes
         if gap > contact_tol:
-            cuts = _adaptive_cuts(stencil, g, pa, pb, gap, 0.0, 1.0, tolerance, budget)
+            cuts = _adaptive_cuts(body, stencil, g, ca, cb, gap, 0.0, 1.0, tolerance, budget)
             if cuts:
                 parts[(a, b)] = cuts
-        elif p in (a, b) and 0.5 * float(np.linalg.norm(pb - pa)) > tolerance:
+        elif p in (a, b) and half > tolerance:
             parts[(a, b)] = 2  # a contact step at the pose: halve it, so the pose progresses
     grazing = [q for q in hit_poses.tolist() if settled.get(q)]
     if budget[0] < 0:
@@ -432,20 +459,26 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
                         f"(Max-res voxel {list(focus_voxel)}): below the motion tolerance of {tolerance:g} m, so "
                         f"neither contact nor clearance can be shown", grazing)
     n_before = graph.n_poses
-    new = graph.resample(parts)
-    h2 = graph.inflation()
-    stencil.add_poses(graph.positions[n_before:], h2[n_before:])
-    changed = np.flatnonzero(h2[:n_before] != h[:n_before])
+    new = graph.resample(parts, None if graph.joints is None else body.point)
+    cfg = graph.configs
+    h2 = body.inflation(cfg, graph.edges(), graph.n_poses)
+    stencil.add_poses(body.centres(cfg[n_before:]), h2[:, n_before:])
+    changed = np.flatnonzero(np.any(h2[:, :n_before] != h, axis=0))
     if len(changed):
-        stencil.set_inflation(changed, h2[changed])
+        stencil.set_inflation(changed, h2[:, changed])
         stencil.make_exact(stencil.loose_rows(changed, occ))  # a smaller radius can make a row loose
     seg = graph.segment_names[int(graph.segment_of[p])]
     it.motion.append({"kind": "motion", "pose": p, "segment": seg, "steps_cut": len(parts), "poses_added": len(new),
-                      "inflation": [round(float(h[p]), 9), round(float(h2[p]), 9)],
+                      "inflation": [round(float(h[:, p].max()), 9), round(float(h2[:, p].max()), 9)],
                       "miss_distance": round(float(focus_gap), 9)})
     # the old envelope stays a cover of the old poses (their inflation only shrank); add the new poses'
     more = stencil.envelope(np.array(new), occupancy=occ)
     return union_rows(envelope, more, g.resolution)
+
+
+def _half_bound(body: Body, ca: np.ndarray, cb: np.ndarray) -> float:
+    """Half the longest motion bound of any sphere along the step ca -> cb (metres): its largest inflation."""
+    return 0.5 * float(body.step_bounds(ca[None], cb[None]).max())
 
 
 def _poses_touching_solid(stencil: Stencil, occ: np.ndarray) -> np.ndarray:
@@ -458,43 +491,23 @@ def _poses_touching_solid(stencil: Stencil, occ: np.ndarray) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
-def _edge_margin(stencil: Stencil, g: VoxelGrid, pa: np.ndarray, pb: np.ndarray) -> tuple[float, tuple[int, int, int]]:
-    """How far (metres) the exact robot moving pa -> pb (pose points) stays beyond radius + clearance from
-    every SOLID Max voxel (negative: a contact), looking up to half the step beyond; and the nearest voxel."""
-    from .contact import segment_box_distance, solid_voxels_near
-    best, which = np.inf, (0, 0, 0)
-    reach = 0.5 * float(np.linalg.norm(pb - pa))
-    for off, r in zip(stencil.offsets_m, stencil.radii, strict=True):
-        sa, sb = pa + np.asarray(off), pb + np.asarray(off)
-        far = r + stencil.clearance + reach + g.voxel_size
-        vox = solid_voxels_near(g.occupancy, g.translate, g.voxel_size, np.minimum(sa, sb) - far,
-                                np.maximum(sa, sb) + far)
-        if not len(vox):
-            continue
-        lo = g.translate + vox * g.voxel_size
-        d, _ = segment_box_distance(sa, sb, lo, lo + g.voxel_size)
-        k = int(np.argmin(d))
-        if float(d[k]) - r - stencil.clearance < best:
-            best, which = float(d[k]) - r - stencil.clearance, (int(vox[k][0]), int(vox[k][1]), int(vox[k][2]))
-    return best, which
-
-
-def _adaptive_cuts(stencil: Stencil, g: VoxelGrid, pa: np.ndarray, pb: np.ndarray, gap: float, t0: float,
-                   t1: float, tolerance: float, budget: list[int], depth: int = 0) -> list[float]:
-    """Fractions in (t0, t1) at which to cut the step pa -> pb (its part t0..t1) so that every part's half-length
-    is below 0.95 of its own margin (no finer than ``tolerance``): then the inflation of every pose on it
+def _adaptive_cuts(body: Body, stencil: Stencil, g: VoxelGrid, ca: np.ndarray, cb: np.ndarray, gap: float,
+                   t0: float, t1: float, tolerance: float, budget: list[int], depth: int = 0) -> list[float]:
+    """Fractions in (t0, t1) at which to cut the step ca -> cb (its part t0..t1) so that every part's half motion
+    bound is below 0.95 of its own margin (no finer than ``tolerance``): then the inflation of every pose on it
     stays below its distance to the SOLID voxels (docs/geometry.md). Bisection: fine only near the miss."""
-    a, b = pa + t0 * (pb - pa), pa + t1 * (pb - pa)
-    half = 0.5 * float(np.linalg.norm(b - a))
+    a, b = ca + t0 * (cb - ca), ca + t1 * (cb - ca)
+    half = _half_bound(body, a, b)
     if half < 0.95 * max(gap, tolerance) or depth > 48 or budget[0] < 0:
         return []
     tm = 0.5 * (t0 + t1)
     budget[0] -= 1
-    m = pa + tm * (pb - pa)
-    gl, _ = _edge_margin(stencil, g, a, m)
-    gr, _ = _edge_margin(stencil, g, m, b)
-    return (_adaptive_cuts(stencil, g, pa, pb, max(gl, gap), t0, tm, tolerance, budget, depth + 1) + [tm]
-            + _adaptive_cuts(stencil, g, pa, pb, max(gr, gap), tm, t1, tolerance, budget, depth + 1))
+    m = ca + tm * (cb - ca)
+    args = (stencil.clearance, g.occupancy, g.translate, g.voxel_size)
+    gl, _ = body.step_margin(a, m, *args)
+    gr, _ = body.step_margin(m, b, *args)
+    return (_adaptive_cuts(body, stencil, g, ca, cb, max(gl, gap), t0, tm, tolerance, budget, depth + 1) + [tm]
+            + _adaptive_cuts(body, stencil, g, ca, cb, max(gr, gap), tm, t1, tolerance, budget, depth + 1))
 
 
 def _solid_in_leaf(cex: Counterexample, a: Abstraction | None) -> np.ndarray:

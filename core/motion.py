@@ -7,7 +7,7 @@ the refinement loop (only the environment changes).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -59,6 +59,11 @@ class PoseGraph:
     successors : list of P int tuples; a pose with no successor is never produced
                  (a run that ends keeps the robot at its last pose: a self-loop)
     start      : the initial pose id
+    joints     : (P, D) float, an arm's joint values per pose (radians / metres), or None for a gripper
+                 (then the configuration is the position); ``positions`` are then the tool point's
+
+    The robot moves on the straight line between consecutive configurations (Cartesian for the gripper,
+    joint space for an arm).
     """
 
     positions: np.ndarray
@@ -66,10 +71,20 @@ class PoseGraph:
     segment_names: list[str]
     successors: list[tuple[int, ...]]
     start: int
+    joints: np.ndarray | None = None
 
     @property
     def n_poses(self) -> int:
         return len(self.positions)
+
+    @property
+    def configs(self) -> np.ndarray:
+        """(P, D): what the robot's motion interpolates (joint values for an arm, else positions)."""
+        return self.positions if self.joints is None else self.joints
+
+    def edges(self) -> list[tuple[int, int]]:
+        """Every step (p, q), p != q."""
+        return [(p, q) for p, succ in enumerate(self.successors) for q in succ if q != p]
 
     def max_spacing(self) -> float:
         """Largest distance (metres) between a pose and one of its successors."""
@@ -97,20 +112,27 @@ class PoseGraph:
                if q != p and (p in want or q in want)}
         return sorted(out)
 
-    def resample(self, parts: Mapping[tuple[int, int], int | Sequence[float]]) -> list[int]:
+    def resample(self, parts: Mapping[tuple[int, int], int | Sequence[float]],
+                 point: Callable[[np.ndarray], np.ndarray] | None = None) -> list[int]:
         """Motion refinement: cut steps (p, q) in place, each into ``parts[(p, q)]`` equal steps or at the
         given fractions (increasing, strictly between 0 and 1).
 
         The new poses lie on the straight step and get the next free ids (existing ids never change);
-        they belong to the segment of the step's target pose. Returns the ids of the new poses."""
-        pos, seg, new = [self.positions], [self.segment_of], []
+        they belong to the segment of the step's target pose. For an arm the new joint values lie on the
+        joint-space step and ``point`` (joints (n, D) -> (n, 3)) gives their positions. Returns the new ids."""
+        if self.joints is not None and point is None:
+            raise ValueError("resampling an arm's motion needs its point function")
+        cfg = self.configs
+        pos, seg, new, jnt = [self.positions], [self.segment_of], [], [cfg]
         n = self.n_poses
         for (p, q), k in sorted(parts.items()):
             t = (np.arange(1, k, dtype=float) / k if isinstance(k, (int, np.integer))
                  else np.asarray(k, dtype=float))
             if not len(t) or q not in self.successors[p]:
                 continue
-            pos.append(self.positions[p] + t[:, None] * (self.positions[q] - self.positions[p]))
+            c = cfg[p] + t[:, None] * (cfg[q] - cfg[p])
+            jnt.append(c)
+            pos.append(c if point is None else point(c))
             seg.append(np.full(len(t), self.segment_of[q]))
             ids = list(range(n, n + len(t)))
             self.successors[p] = tuple(ids[0] if s == q else s for s in self.successors[p])
@@ -119,29 +141,38 @@ class PoseGraph:
             n += len(t)
         self.positions = np.concatenate(pos)
         self.segment_of = np.concatenate(seg)
+        if self.joints is not None:
+            self.joints = np.concatenate(jnt)
         return new
 
-    def split_around(self, pose: int) -> list[int]:
+    def split_around(self, pose: int, point: Callable[[np.ndarray], np.ndarray] | None = None) -> list[int]:
         """Cut every step into or out of ``pose`` at its midpoint (its inflation halves)."""
-        return self.resample({e: 2 for e in self.edges_of([pose])})
+        return self.resample({e: 2 for e in self.edges_of([pose])}, point)
 
     def copy(self) -> PoseGraph:
         return PoseGraph(self.positions.copy(), self.segment_of.copy(), list(self.segment_names),
-                         list(self.successors), self.start)
+                         list(self.successors), self.start, None if self.joints is None else self.joints.copy())
 
 
 
 def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
-                     successors: Mapping[str, Sequence[str]], step: float) -> PoseGraph:
+                     successors: Mapping[str, Sequence[str]], step: float, *,
+                     sample: Callable[[np.ndarray], np.ndarray] | None = None,
+                     count: Callable[[np.ndarray], int] | None = None,
+                     point: Callable[[np.ndarray], np.ndarray] | None = None) -> PoseGraph:
     """Sample every segment and link them.
 
-    segments   : (name, (k, 3) waypoints) in file order
+    segments   : (name, (k, D) waypoints) in file order: positions (D = 3), or an arm's joint values
     successors : segment name -> names that may follow it (a choice is nondeterministic)
+    sample, count : waypoints -> poses (n, D), and their number without making them (default: Cartesian,
+                 at most ``step`` apart); point: joints (n, D) -> positions (n, 3), given for an arm
 
     A successor starts where its predecessor ends, so the predecessor's last pose
     leads to the successor's second pose (its first would repeat the position).
     """
-    total = sum(count_poses(w, step) for _, w in segments)
+    sample = sample or (lambda w: sample_polyline(w, step))
+    count = count or (lambda w: count_poses(w, step))
+    total = sum(count(w) for _, w in segments)
     if total > MAX_POSES:
         raise MotionError(f"motion.step = {step!r}: gives {total:.3g} poses, over the limit of {MAX_POSES}; "
                           f"increase the step")
@@ -152,7 +183,7 @@ def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
     pos: list[np.ndarray] = []
     seg_of: list[np.ndarray] = []
     for name in order:
-        poses = sample_polyline(wp[name], step)
+        poses = sample(wp[name])
         first[name] = sum(len(p) for p in pos)
         pos.append(poses)
         seg_of.append(np.full(len(poses), names.index(name)))
@@ -167,4 +198,6 @@ def build_pose_graph(segments: Sequence[tuple[str, np.ndarray]], start: str,
             succ.append(tuple(first[m] + 1 if len(pos[order.index(m)]) > 1 else first[m] for m in nxt))
         else:
             succ.append((f + n - 1,))
+    if point is not None:
+        return PoseGraph(point(positions), np.concatenate(seg_of), names, succ, first[start], positions)
     return PoseGraph(positions, np.concatenate(seg_of), names, succ, first[start])

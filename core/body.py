@@ -1,0 +1,127 @@
+"""The robot as the loop sees it: spheres whose centres follow a configuration, a motion bound, exact contact.
+
+A configuration is a vector (D,): the gripper's position for a sphere robot (D = 3), joint values for an arm.
+Between two consecutive poses the configuration moves on the straight line between them (Cartesian for the
+gripper, joint space for an arm: what a joint trajectory controller does). The model checker sees only spheres
+(``centres``, ``radii``); soundness between poses rests on ``step_bounds``: the longest path any point of a
+sphere travels along a step (docs/geometry.md). UNSAFE rests on ``first_contact``: the robot's exact shape,
+moving continuously, touching a SOLID Max-resolution voxel.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .contact import Contact, first_contact, segment_box_distance, solid_voxels_near
+
+
+class Body:
+    """What the loop needs of a robot (one implementation per kind of robot)."""
+
+    #: (S,) metres, each sphere's radius (padding included)
+    radii: np.ndarray
+    #: (S,) what each sphere belongs to, for reports ("gripper", or a link name)
+    owners: list[str]
+    #: the kind of thing the report says touches ("sphere" or "link")
+    part_kind: str = "sphere"
+
+    @property
+    def n_spheres(self) -> int:
+        return len(self.radii)
+
+    def describe(self) -> str:
+        """One phrase for the report's notes: what the spheres are."""
+        return f"{self.n_spheres} sphere(s)"
+
+    def centres(self, configs: np.ndarray) -> np.ndarray:
+        """(n, D) configurations -> (S, n, 3) metres, the sphere centres in the world."""
+        raise NotImplementedError
+
+    def point(self, configs: np.ndarray) -> np.ndarray:
+        """(n, D) -> (n, 3) metres: the point a report shows for a pose (the gripper, the tool flange)."""
+        raise NotImplementedError
+
+    def step_bounds(self, ca: np.ndarray, cb: np.ndarray) -> np.ndarray:
+        """(n, D), (n, D) -> (S, n) metres: the longest path any point of each sphere travels along the
+        straight step ca -> cb (an upper bound, valid for every part of the step in proportion)."""
+        raise NotImplementedError
+
+    def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
+                      voxel_size: float) -> Contact | None:
+        """The first exact contact of the run through configurations (k, D), or None (none proved)."""
+        raise NotImplementedError
+
+    def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
+                    translate: np.ndarray, voxel_size: float) -> tuple[float, tuple[int, int, int]]:
+        """How far (metres) the robot moving ca -> cb stays beyond its reach (radius + clearance) from every
+        SOLID voxel, as the motion refinement measures it (negative: a contact), and the nearest voxel."""
+        raise NotImplementedError
+
+    def inflation(self, configs: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int) -> np.ndarray:
+        """(S, P) metres: per sphere and pose, half its longest step bound into or out of the pose.
+
+        Every point of a step p -> q travels a path of length at most b (``step_bounds``); at any moment it is
+        within b / 2 of where it is at p or at q, so the sphere inflated by b / 2 at both poses covers the
+        step (docs/geometry.md)."""
+        h = np.zeros((self.n_spheres, n_poses))
+        if not edges:
+            return h
+        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        half = 0.5 * self.step_bounds(configs[e[:, 0]], configs[e[:, 1]])           # (S, E)
+        for col in (0, 1):
+            np.maximum.at(h, (slice(None), e[:, col]), half)
+        return h
+
+
+class SphereBody(Body):
+    """The gripper of spheres: a configuration is the pose point (3,) metres; the spheres translate with it."""
+
+    part_kind = "sphere"
+
+    def __init__(self, spheres: Sequence[tuple[Sequence[float], float]]) -> None:
+        self.offsets = np.asarray([o for o, _ in spheres], dtype=float).reshape(-1, 3)
+        self.radii = np.asarray([r for _, r in spheres], dtype=float)
+        self.owners = ["gripper"] * len(self.radii)
+
+    @property
+    def spheres(self) -> list[tuple[tuple[float, float, float], float]]:
+        return [((float(o[0]), float(o[1]), float(o[2])), float(r))
+                for o, r in zip(self.offsets, self.radii, strict=True)]
+
+    def centres(self, configs: np.ndarray) -> np.ndarray:
+        c = np.asarray(configs, dtype=float).reshape(-1, 3)
+        return c[None, :, :] + self.offsets[:, None, :]
+
+    def point(self, configs: np.ndarray) -> np.ndarray:
+        return np.asarray(configs, dtype=float).reshape(-1, 3)
+
+    def step_bounds(self, ca: np.ndarray, cb: np.ndarray) -> np.ndarray:
+        # a translation: every point moves exactly the step's length
+        d = np.linalg.norm(np.asarray(cb, float).reshape(-1, 3) - np.asarray(ca, float).reshape(-1, 3), axis=1)
+        return np.broadcast_to(d, (self.n_spheres, len(d))).copy()
+
+    def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
+                      voxel_size: float) -> Contact | None:
+        return first_contact(run, self.spheres, clearance, occupancy, translate, voxel_size)
+
+    def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
+                    translate: np.ndarray, voxel_size: float) -> tuple[float, tuple[int, int, int]]:
+        # exact for spheres: each centre moves on the straight segment
+        best, which = np.inf, (0, 0, 0)
+        ca, cb = np.asarray(ca, float), np.asarray(cb, float)
+        reach = 0.5 * float(np.linalg.norm(cb - ca))
+        for off, r in zip(self.offsets, self.radii, strict=True):
+            sa, sb = ca + off, cb + off
+            far = r + clearance + reach + voxel_size
+            vox = solid_voxels_near(occupancy, translate, voxel_size, np.minimum(sa, sb) - far,
+                                    np.maximum(sa, sb) + far)
+            if not len(vox):
+                continue
+            lo = translate + vox * voxel_size
+            d, _ = segment_box_distance(sa, sb, lo, lo + voxel_size)
+            k = int(np.argmin(d))
+            if float(d[k]) - r - clearance < best:
+                best, which = float(d[k]) - r - clearance, (int(vox[k][0]), int(vox[k][1]), int(vox[k][2]))
+        return best, which

@@ -1,0 +1,1 @@
+"""Robot arms: URDF kinematics, collision shapes, their sphere covers and exact contact (issue 10)."""
