@@ -71,7 +71,7 @@ class Body:
         e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         half = 0.5 * self.step_bounds(configs[e[:, 0]], configs[e[:, 1]])           # (S, E)
         for col in (0, 1):
-            np.maximum.at(h, (slice(None), e[:, col]), half)
+            np.maximum.at(h.T, e[:, col], half.T)  # h.T is a view: per pose row, all spheres
         return h
 
 
