@@ -49,8 +49,11 @@ class Body:
         raise NotImplementedError
 
     def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                      voxel_size: float) -> Contact | None:
-        """The first exact contact of the run through configurations (k, D), or None (none proved)."""
+                      voxel_size: float, steps: set[int] | None = None) -> Contact | None:
+        """The first exact contact of the run through configurations (k, D), or None (none proved).
+
+        ``steps``: only these steps (k: the motion from run[k - 1] to run[k]; 0: the initial pose) can hold
+        a contact (the caller knows the others are clear); None: all."""
         raise NotImplementedError
 
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
@@ -58,6 +61,18 @@ class Body:
         """How far (metres) the robot moving ca -> cb stays beyond its reach (radius + clearance) from every
         SOLID voxel, as the motion refinement measures it (negative: a contact), and the nearest voxel."""
         raise NotImplementedError
+
+    def copy(self) -> Body:
+        """An independent copy for one run of the loop (a body whose spheres never change is its own)."""
+        return self
+
+    def refine_cover(self, config: np.ndarray, sphere: int, inflation: np.ndarray, clearance: float,
+                     occupancy: np.ndarray, translate: np.ndarray, voxel_size: float) -> int:
+        """A hit of ``sphere`` at ``config`` (``inflation`` (S,) metres per sphere there) that the cover makes
+        rather than the motion (the exact shape stays farther than the inflation): split the cover spheres
+        responsible; returns how many (0: not a cover hit, or an exact cover). Sphere ids change."""
+        del config, sphere, inflation, clearance, occupancy, translate, voxel_size  # the gripper's cover is exact
+        return 0
 
     def inflation(self, configs: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int) -> np.ndarray:
         """(S, P) metres: per sphere and pose, half its longest step bound into or out of the pose.
@@ -103,7 +118,8 @@ class SphereBody(Body):
         return np.broadcast_to(d, (self.n_spheres, len(d))).copy()
 
     def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                      voxel_size: float) -> Contact | None:
+                      voxel_size: float, steps: set[int] | None = None) -> Contact | None:
+        del steps  # exact and cheap for spheres: the whole run
         return first_contact(run, self.spheres, clearance, occupancy, translate, voxel_size)
 
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,

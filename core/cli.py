@@ -105,6 +105,13 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
+def default_encoding(scenario: Any, backend_cls: Any) -> str:
+    """The encoding when none is chosen: ``touched`` for an arm (its many large spheres would make the probe
+    models grow with (2R+1)^3), else the backend's preference."""
+    arm = getattr(scenario, "arm", None) is not None or getattr(getattr(scenario, "body", None), "part_kind", "") == "link"
+    return "touched" if arm else backend_cls.preferred_encoding
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         parser = _parser()
@@ -226,7 +233,7 @@ def _select(args: argparse.Namespace, scenario: Any, cfg: dict[str, Any]) -> tup
     backend_cls = _named(scenario, given, "backend", cfg["backend"],
                          lambda n: plugins.get_backend(n, requires=LOOP_NEEDS))
     refiner = _named(scenario, given, "refine", cfg["refine"], plugins.get_refiner)()
-    encoding_name = cfg["encoding"] or backend_cls.preferred_encoding
+    encoding_name = cfg["encoding"] or default_encoding(scenario, backend_cls)
     encoding = _named(scenario, given, "encoding", encoding_name, plugins.get_encoding)()
     try:
         backend = backend_cls(**_backend_options(args))

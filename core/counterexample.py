@@ -60,8 +60,10 @@ def step_dict(graph: PoseGraph, p: int) -> dict[str, Any]:
 
 
 def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
-            abstraction: Abstraction, body: Body) -> Counterexample:
-    """Read pose and probe from a replayed trace and locate the hit leaf."""
+            abstraction: Abstraction, body: Body, shortest: bool = False) -> Counterexample:
+    """Read pose and probe from a replayed trace and locate the hit leaf; confirm the contact.
+
+    ``shortest``: the backend gives shortest counterexamples (then only the run's last step is searched)."""
     pose_var = model.meta["pose_var"]
     steps: list[dict[str, Any]] = []
     for s in trace.steps:
@@ -78,7 +80,16 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     poses = [int(st["pose"]) for st in steps]
 
     def contact_of(run: list[int]) -> Contact | None:
-        return body.first_contact(graph.configs[run], stencil.clearance, g.occupancy, g.translate, g.voxel_size)
+        # a step between two poses whose inflated spheres touch no SOLID Max voxel has no contact (the
+        # inflation covers it): only steps at poses that do are searched. In a shortest counterexample no
+        # pose before the last has a hit for any input, so only the step into the last pose can hold one
+        if shortest:
+            steps = {len(run) - 1}
+        else:
+            near = set(_touching_solid(stencil, g.occupancy, run))
+            steps = {k for k, p in enumerate(run) if p in near or (k > 0 and run[k - 1] in near)}
+        return body.first_contact(graph.configs[run], stencil.clearance, g.occupancy, g.translate, g.voxel_size,
+                                  steps)
 
     cex.contact = contact_of(poses)
     if cex.contact is not None and cex.contact.step < len(steps) - 1:
@@ -98,3 +109,14 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
             q, cex.contact = best[1], best[2]
             cex.steps = steps + [step_dict(graph, q)]
     return cex
+
+
+def _touching_solid(stencil: Stencil, occ: np.ndarray, poses: list[int]) -> list[int]:
+    """The poses among ``poses`` whose inflated spheres touch a SOLID voxel of the Max grid ``occ``."""
+    uniq = np.unique(np.asarray(poses, dtype=np.int64))
+    out = []
+    chunk = stencil.chunk_poses()
+    for a in range(0, len(uniq), chunk):
+        p, v = stencil.touched_many(uniq[a:a + chunk])
+        out.append(np.unique(p[occ[v[:, 0], v[:, 1], v[:, 2]]]))
+    return np.concatenate(out).tolist() if out else []

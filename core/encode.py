@@ -128,9 +128,86 @@ class TableEncoding(Encoding):
         return conj([inside_box, Lookup(tuple(vals.tolist()), index, 0).eq(1)])
 
 
+class TouchedEncoding(Encoding):
+    """Per sphere and pose, the list of SOLID leaves its inflated sphere touches (exactly: the distance from the
+    centre to the leaf's box at most the inflated radius, up to EXACT_SLACK, as an exact row of the stencil).
+
+    The model has no probe offsets: its inputs are the sphere and an index into that row's list, so its size
+    grows with the SOLID leaves near the motion, not with the sphere's size in voxels ((2R+1)^3 probes). A list
+    entry names a Max voxel of the leaf the sphere touches (the one nearest its centre), which is what the
+    counterexample reports. The lists are recomputed from the abstraction in each iteration."""
+
+    name = "touched"
+    description = "per sphere and pose, the SOLID leaves it touches, as lists (size independent of the radius)"
+    layout: ClassVar[str] = "rows"
+
+    def rows(self, stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(first (S*P,), count (S*P,), voxel (E, 3)) of the rows' lists, rows by sphere * P + pose."""
+        return touched_rows(stencil, abstraction)
+
+
+def solid_leaf_boxes(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (L, 3), size (L,)) in Max-voxel units of every SOLID leaf."""
+    los, sizes = [], []
+    for r, idx in abstraction.leaves_by_level():
+        vals = abstraction.pyramid[r][idx[:, 0], idx[:, 1], idx[:, 2]]
+        s = abstraction.max_res // r
+        los.append(idx[vals] * s)
+        sizes.append(np.full(int(vals.sum()), s))
+    if not los:
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(los).astype(np.int64), np.concatenate(sizes).astype(np.int64)
+
+
+def touched_rows(stencil: Stencil, abstraction: Abstraction,
+                 budget: int = 1 << 21) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every row (sphere, pose): the SOLID leaves its inflated sphere touches, as a list of Max voxels.
+
+    Returns (first (S*P,), count (S*P,), voxel (E, 3) int) with the row r's entries at first[r]..+count[r]."""
+    from .geometry import EXACT_SLACK
+    S, P = stencil.n_spheres, stencil.n_poses
+    c = stencil.centre.reshape(-1, 3)                                     # (S*P, 3) voxel units
+    lim = (stencil.rho.reshape(-1) ** 2) * (1 + EXACT_SLACK) + EXACT_SLACK
+    lo, size = solid_leaf_boxes(abstraction)
+    reach = np.sqrt(lim)
+    # only leaves some sphere may reach
+    near = np.all((lo <= (c + reach[:, None]).max(axis=0)) & (lo + size[:, None] >= (c - reach[:, None]).min(axis=0)),
+                  axis=1)
+    lo, size = lo[near], size[near]
+    hi = lo + size[:, None]
+    rows_hit, leaf_hit = [], []
+    # rows go sphere by sphere along the motion, so a run of them is close together: each run is tested
+    # only against the leaves its bounding box meets
+    a = 0
+    while a < S * P:
+        n = 512
+        cc, ll, rr = c[a:a + n], lim[a:a + n], reach[a:a + n]
+        box_lo, box_hi = (cc - rr[:, None]).min(axis=0), (cc + rr[:, None]).max(axis=0)
+        cand = np.flatnonzero(np.all((lo <= box_hi) & (hi >= box_lo), axis=1))
+        if len(cand) * len(cc) > budget and n > 1:
+            n = max(1, budget // max(1, len(cand)))
+            cc, ll = cc[:n], ll[:n]
+        if len(cand):
+            clo, chi = lo[cand], hi[cand]
+            gap = np.maximum(0.0, np.maximum(clo[None] - cc[:, None], cc[:, None] - chi[None]))  # (n, L, 3)
+            ok = np.einsum("nlk,nlk->nl", gap, gap) <= ll[:, None]
+            r, l_ = np.nonzero(ok)
+            rows_hit.append(r + a)
+            leaf_hit.append(cand[l_])
+        a += len(cc)
+    r = np.concatenate(rows_hit) if rows_hit else np.zeros(0, dtype=np.int64)
+    l_ = np.concatenate(leaf_hit) if leaf_hit else np.zeros(0, dtype=np.int64)
+    count = np.bincount(r, minlength=S * P).astype(np.int64)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+    # the leaf's voxel nearest the centre holds the leaf's point nearest it, so the sphere touches that voxel
+    near_pt = np.clip(c[r], lo[l_], hi[l_])
+    vox = np.clip(np.floor(near_pt).astype(np.int64), lo[l_], hi[l_] - 1)  # r is sorted: entries by row
+    return first, count, vox
+
+
 @hookimpl
 def register_encodings(register):
-    for cls in (FlatEncoding, BoxesEncoding, TableEncoding):
+    for cls in (FlatEncoding, BoxesEncoding, TableEncoding, TouchedEncoding):
         register(cls)
 
 
@@ -152,6 +229,8 @@ def build_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encod
     P, R, Q, M, S = graph.n_poses, stencil.probe_reach, stencil.q, stencil.max_res, stencil.n_spheres
     if stencil.n_poses != P:
         raise ValueError(f"stencil has {stencil.n_poses} poses, the graph {P}")
+    if getattr(encoding, "layout", "probe") == "rows":
+        return build_rows_model(graph, stencil, view, encoding, name)
     pose = Var("pose")
     # one sphere: tables by pose; several: the input `sph` picks the sphere, tables by sph * P + pose
     row = pose if S == 1 else Var("sph") * P + pose
@@ -198,5 +277,42 @@ def build_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encod
         meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
               "sphere_input": "sph" if S > 1 else None,
               "max_res": M, "encoding": encoding.name},
+    )
+    return model.validate()
+
+
+def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encoding: Encoding,
+                     name: str = "voxcegar") -> Model:
+    """The collision model with per-row lists of touched SOLID leaves (:class:`TouchedEncoding`):
+
+    state pose; inputs sph (several spheres) and k; row := sph * P + pose; hit := k < count(row);
+    (vx, vy, vz) := the k-th entry's Max voxel. A counterexample names pose, sphere and voxel, hence the leaf."""
+    P, S, M = graph.n_poses, stencil.n_spheres, stencil.max_res
+    first, count, vox = encoding.rows(stencil, view.abstraction)  # type: ignore[attr-defined]
+    K = max(1, int(count.max()) if len(count) else 1)
+    pose = Var("pose")
+    row = pose if S == 1 else Var("sph") * P + pose
+    defines: dict[str, Expr] = {
+        "first": Lookup(tuple(int(v) for v in first), row, 0),
+        "count": Lookup(tuple(int(v) for v in count), row, 0),
+        "entry": Var("first") + Var("k"),
+    }
+    for ax, a in enumerate("xyz"):
+        col = vox[:, ax] if len(vox) else np.zeros(1, dtype=np.int64)
+        defines[f"v{a}"] = Lookup(tuple(int(v) for v in col), Var("entry"), 0)
+    defines["hit"] = Var("k").lt(Var("count"))
+    model = Model(
+        name=name,
+        state={"pose": IntType(0, P - 1)},
+        inputs={**({"sph": IntType(0, S - 1)} if S > 1 else {}), "k": IntType(0, K - 1)},
+        defines=defines,
+        init={"pose": (Const(int(graph.start)),)},
+        next={"pose": successor_expr(graph)},
+        invariants={"no_collision": Not(Var("hit"))},
+        meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
+              "sphere_input": "sph" if S > 1 else None, "max_res": M, "encoding": encoding.name,
+              "entries": int(len(vox)),
+              "leaves_listed": int(len(np.unique(view.abstraction.leaf_res_of(vox) * (M ** 3) + (vox[:, 0] * M + vox[:, 1]) * M
+                                                 + vox[:, 2]))) if len(vox) else 0},
     )
     return model.validate()

@@ -256,7 +256,8 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
         for s_i, (cen, r) in enumerate(zip(at_contact, radii, strict=True)):
             v, tri = _sphere_mesh(cen, r)
             fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
-                                    color="#ff7f0e", opacity=0.35, name="gripper at the contact",
+                                    color="#ff7f0e", opacity=0.35,
+                                    name="arm's spheres at the contact" if k and k.get("link") else "gripper at the contact",
                                     legendgroup="robot", showlegend=s_i == 0, hoverinfo="skip"))
             static += 1
 
@@ -475,7 +476,8 @@ def render_html(report: dict[str, Any], problem: Any, outcome: Any, scenario_tex
         k = c.get("contact") or {}
         if k:
             details.append(f"first contact {k['fraction'] * 100:.1f} % of the way from pose {k['from_pose']} to "
-                           f"{k['to_pose']} (global pose ids, as in the JSON), sphere {k['sphere']}, distance "
+                           f"{k['to_pose']} (global pose ids, as in the JSON), "
+                           f"{'link ' + repr(k['link']) if k.get('link') else 'sphere ' + str(k['sphere'])}, distance "
                            f"{k['distance']:.6g} m, penetration {k['penetration']:.6g} m")
         details.append(f"run of length {c['length']}, violating step {c['violating_step']}, ends at pose {c['pose']} "
                        f"of segment {c['segment']!r}")

@@ -60,10 +60,18 @@ class Problem:
     grid: VoxelGrid          # the Max grid
     graph: PoseGraph
     stencil: Stencil
-    envelope: np.ndarray     # (m, 3) Max-res voxels some pose may touch
+    _envelope: np.ndarray | None  # (m, 3) Max-res voxels some pose may touch; None: not computed yet
     body: Body = field(default_factory=lambda: SphereBody([((0.0, 0.0, 0.0), 0.0)]))
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+
+    @property
+    def envelope(self) -> np.ndarray:
+        """(m, 3) the Max-res voxels some pose may touch (the probe encodings need it; computed when first
+        asked for an arm, whose ``touched`` encoding does without)."""
+        if self._envelope is None:
+            self._envelope = self.stencil.envelope(occupancy=self.grid.occupancy)
+        return self._envelope
 
     @property
     def clearance(self) -> float:
@@ -94,10 +102,12 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) 
         seg = graph.segment_names[int(graph.segment_of[first])]
         warnings.append(f"{int(out.sum())} poses reach outside the grid with their spheres inflated for the motion "
                         f"(first: pose {first} of segment {seg!r}); space outside the grid counts as free")
-    try:
-        envelope = stencil.envelope(occupancy=grid.occupancy, deadline=deadline)
-    except TimeoutError:
-        raise PrepareTimeout("preparing the probe geometry") from None
+    envelope = None
+    if isinstance(body, SphereBody):
+        try:
+            envelope = stencil.envelope(occupancy=grid.occupancy, deadline=deadline)
+        except TimeoutError:
+            raise PrepareTimeout("preparing the probe geometry") from None
     notes = [body_note(body, graph, inflation)]
     if clearance:
         notes.append(f"clearance {clearance:g} m: a distance of at most this from a SOLID voxel is a violation")
@@ -197,11 +207,13 @@ class Outcome:
     iterations: list[Iteration] = field(default_factory=list)
     refinements: int = 0
     motion_refinements: int = 0
+    cover_refinements: int = 0   # cover spheres split (an arm's links)
     seconds: float = 0.0
     abstraction: Abstraction | None = None
     snapshots: list[Snapshot] = field(default_factory=list)  # the abstraction after each refinement
     graph: PoseGraph | None = None      # the behaviour as refined by the loop (poses the report names)
     stencil: Stencil | None = None
+    body: Body | None = None            # the robot as refined by the loop (an arm's cover may be finer)
 
     @property
     def contact(self) -> Contact | None:
@@ -245,8 +257,13 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
     t0 = time.perf_counter()
     start = t0 if started is None else started
     a = Abstraction(problem.grid, base)
-    graph, stencil, envelope = problem.graph.copy(), problem.stencil.copy(), problem.envelope
-    out = Outcome(Verdict.UNKNOWN, abstraction=a, graph=graph, stencil=stencil)
+    rows = getattr(encoding, "layout", "probe") == "rows"  # per-row lists: no envelope, no probe rows
+    from .backend import SHORTEST
+    shortest = SHORTEST in getattr(backend, "capabilities", frozenset())
+    graph, stencil = problem.graph.copy(), problem.stencil.copy()
+    envelope = np.zeros((0, 3), dtype=np.int64) if rows else problem.envelope
+    body = problem.body.copy()
+    out = Outcome(Verdict.UNKNOWN, abstraction=a, graph=graph, stencil=stencil, body=body)
     say = progress or (lambda *_: None)
 
     def timed_out() -> bool:
@@ -268,7 +285,9 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             return _finish(out, t0, reason=timeout_reason())
         view = AbstractionView(a, envelope)
         model = build_model(graph, stencil, view, encoding, name="voxcegar")
-        it = Iteration(len(out.iterations) + 1, a.n_leaves, _leaves_in_model(view), size_of(model), 0.0, "")
+        listed = model.meta.get("leaves_listed")
+        it = Iteration(len(out.iterations) + 1, a.n_leaves, _leaves_in_model(view) if listed is None else listed,
+                       size_of(model), 0.0, "")
         say("check", {"iteration": it.index, "leaves": it.leaves, "backend": backend.name})
         remaining = None if timeout is None else max(0.0, timeout - (time.perf_counter() - start))
         res = _check(backend, model, it, remaining, say)
@@ -283,7 +302,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         except BackendError as exc:
             return _finish(out, t0, reason=f"backend {backend.name} gave a counterexample that does not "
                                            f"replay on the model: {exc}")
-        cex = analyse(model, trace, graph, stencil, a, problem.body)
+        cex = analyse(model, trace, graph, stencil, a, body, shortest)
         out.counterexample = cex
         it.length, it.pose, it.hit = cex.length, cex.pose, leaf_dict(a, cex.leaf)
         say("counterexample", {"iteration": it.index, "length": cex.length, "pose": cex.pose})
@@ -309,8 +328,21 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                 return _finish(out, t0, reason=f"strategy {refiner.name!r} declared a spurious counterexample real "
                                                f"({why}), but no voxel the pose touches in the hit leaf is "
                                                f"SOLID at Max-resolution")
-        # a SOLID Max voxel is hit, but the exact robot does not touch it: refine the motion
-        moved = _refine_motion(problem, graph, stencil, envelope, cex, it, motion_tolerance)
+        # a SOLID Max voxel is hit, but the exact robot does not touch it: refine its cover, or the motion
+        g = problem.grid
+        if rows or not stencil.loose_rows(np.array([cex.pose]), g.occupancy):
+            h = stencil.rho[:, cex.pose] * stencil.voxel_size - np.asarray(stencil.radii) - stencil.clearance
+            split = body.refine_cover(graph.configs[cex.pose], cex.sphere, h, stencil.clearance, g.occupancy,
+                                      g.translate, g.voxel_size)
+            if split:
+                part = body.owners[min(cex.sphere, body.n_spheres - 1)]
+                stencil, envelope = _rebuild(problem, body, graph, stencil, unresolved, envelope=not rows)
+                out.stencil = stencil
+                it.motion.append({"kind": "cover", "pose": cex.pose, "part": part, "spheres_split": split,
+                                  "spheres": body.n_spheres})
+                out.cover_refinements += split
+                continue
+        moved = _refine_motion(problem, body, graph, stencil, envelope, cex, it, motion_tolerance, rows)
         if isinstance(moved, NearMiss):
             if cex.pose in unresolved:
                 return _finish(out, t0, reason=moved.reason)
@@ -405,8 +437,22 @@ def _structural(refiner: Refiner, a: Abstraction, cex: Counterexample, stencil: 
     return "refined", ""
 
 
-def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
-                   cex: Counterexample, it: Iteration, tolerance: float) -> np.ndarray | NearMiss:
+def _rebuild(problem: Problem, body: Body, graph: PoseGraph, old: Stencil, unresolved: dict[int, str],
+             envelope: bool = True) -> tuple[Stencil, np.ndarray]:
+    """The probe geometry and envelope anew, after the robot's spheres changed (a cover refinement); the poses
+    set aside keep no inflation."""
+    g = problem.grid
+    cfg = graph.configs
+    stencil = Stencil.from_centres(body.centres(cfg), body.radii, body.inflation(cfg, graph.edges(), graph.n_poses),
+                                   g.translate, g.voxel_size, g.resolution, old.clearance)
+    if unresolved:
+        aside = np.array(sorted(unresolved), dtype=np.int64)
+        stencil.set_inflation(aside, np.zeros(len(aside)))
+    return stencil, (stencil.envelope(occupancy=g.occupancy) if envelope else np.zeros((0, 3), dtype=np.int64))
+
+
+def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
+                   cex: Counterexample, it: Iteration, tolerance: float, rows: bool = False) -> np.ndarray | NearMiss:
     """Behavioural refinement after a SOLID Max voxel was hit without an exact contact; returns the
     new envelope, or the near miss it cannot settle.
 
@@ -419,13 +465,12 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     g = problem.grid
     p = cex.pose
     occ = g.occupancy
-    loose = stencil.loose_rows(np.array([p]), occ)
+    loose = [] if rows else stencil.loose_rows(np.array([p]), occ)
     if loose:  # and every other row as loose, at once
         loose = sorted(set(loose) | set(stencil.loose_rows(_poses_touching_solid(stencil, occ), occ)))
         stencil.make_exact(loose)
         it.motion.append({"kind": "exact", "pose": p, "rows": len(loose)})
         return envelope  # exact rows touch fewer voxels: the envelope stays a cover
-    body = problem.body
     cfg = graph.configs
     h = body.inflation(cfg, graph.edges(), graph.n_poses)
     hit_poses = _poses_touching_solid(stencil, occ)
@@ -466,12 +511,15 @@ def _refine_motion(problem: Problem, graph: PoseGraph, stencil: Stencil, envelop
     changed = np.flatnonzero(np.any(h2[:, :n_before] != h, axis=0))
     if len(changed):
         stencil.set_inflation(changed, h2[:, changed])
-        stencil.make_exact(stencil.loose_rows(changed, occ))  # a smaller radius can make a row loose
+        if not rows:
+            stencil.make_exact(stencil.loose_rows(changed, occ))  # a smaller radius can make a row loose
     seg = graph.segment_names[int(graph.segment_of[p])]
     it.motion.append({"kind": "motion", "pose": p, "segment": seg, "steps_cut": len(parts), "poses_added": len(new),
                       "inflation": [round(float(h[:, p].max()), 9), round(float(h2[:, p].max()), 9)],
                       "miss_distance": round(float(focus_gap), 9)})
     # the old envelope stays a cover of the old poses (their inflation only shrank); add the new poses'
+    if rows:
+        return envelope
     more = stencil.envelope(np.array(new), occupancy=occ)
     return union_rows(envelope, more, g.resolution)
 

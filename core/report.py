@@ -85,7 +85,14 @@ def _contact_dict(cex: Any) -> dict[str, Any] | None:
             "fraction": round(float(c.fraction), 6),
             "from_pose": steps[k - 1]["pose"] if k > 0 else steps[k]["pose"], "to_pose": steps[k]["pose"],
             "penetration": round(max(0.0, float(c.penetration)), 9), "distance": round(float(c.distance), 9),
-            "sphere": c.sphere}
+            "sphere": c.sphere, **_arm_contact(c)}
+
+
+def _arm_contact(c: Any) -> dict[str, Any]:
+    """An arm's contact also names the link (or payload) and gives the joint values there."""
+    if c.part is None:
+        return {}
+    return {"link": c.part, "joints": [round(float(v), 9) for v in c.config] if c.config is not None else None}
 
 
 def write_json(report: dict[str, Any], path: str | Path) -> None:
@@ -207,7 +214,8 @@ def verdict_text(report: dict[str, Any]) -> str:
     if k is None:  # paper mode at Max: the hit voxel without an exact contact point
         return (f"UNSAFE: the gripper hits the SOLID voxel {tuple(c['voxel']['index'])} at pose {c['pose']} of "
                 f"segment {c['segment']!r}, at {c['position']} m")
-    who = "the gripper" if report.get("spheres", 1) in (1, None) else f"the gripper's sphere {k['sphere']}"
+    who = (f"link {k['link']!r}" if k.get("link") else
+           "the gripper" if report.get("spheres", 1) in (1, None) else f"the gripper's sphere {k['sphere']}")
     obstacle = repr(k["obstacle"]) if k.get("obstacle") else "the cell"
     verb = (f"comes within the clearance of {_m(report['clearance'])} of {obstacle}" if report.get("clearance")
             else f"touches {obstacle}")

@@ -137,6 +137,8 @@ class Scenario:
     spheres: list[tuple[tuple[float, float, float], float]] = field(default_factory=list)
     #: metres the robot must keep from every SOLID voxel (0: no contact)
     clearance: float = 0.0
+    #: an arm (``robot.urdf``): a voxcegar.core.robot.body.ArmBody; segments are then joint values
+    arm: Any = None
 
 
 
@@ -257,12 +259,23 @@ def load_scenario(path: str | Path) -> Scenario:
 
     environment = _environment(c, c.required(doc, "", "environment"), p.parent)
 
-    spheres, clearance = _robot(c, c.required(doc, "", "robot"))
+    robot = c.required(doc, "", "robot")
+    arm: Any = None
+    attach: list[dict] = []
+    if isinstance(robot, dict) and "urdf" in robot:  # an arm (issue 10): voxcegar.core.robot
+        from .robot.spec import parse_arm
+        arm, clearance, attach = parse_arm(c, robot, p.parent)
+        spheres = [((0.0, 0.0, 0.0), float(arm.radii.max()))]
+    else:
+        spheres, clearance = _robot(c, robot)
     radius = max(r for _, r in spheres)
 
     motion = c.table(c.required(doc, "", "motion"), "motion", ("step", "segment"))
     step = c.length(c.required(motion, "motion", "step"), "motion.step")
-    segments = _segments(c, c.required(motion, "motion", "segment"))
+    segments = _segments(c, c.required(motion, "motion", "segment"), arm, p.parent)
+    if arm is not None:
+        from .robot.spec import attach_parts
+        attach_parts(c, arm, attach, [s.name for s in segments])
 
     start, nxt = _behaviour(c, doc.get("behaviour", _MISSING), segments)
     _check_continuity(c, segments, nxt, explicit="behaviour" in doc and "next" in doc["behaviour"])
@@ -271,7 +284,7 @@ def load_scenario(path: str | Path) -> Scenario:
     verify = _verify(c, doc.get("verify", {}))
     return Scenario(path=p, name=name, environment=environment, radius=radius, step=step,
                     segments=segments, start=start, next=nxt, verify=verify, warnings=warnings,
-                    spheres=spheres, clearance=clearance)
+                    spheres=spheres, clearance=clearance, arm=arm)
 
 
 def _robot(c: _Checker, value: Any) -> tuple[list[tuple[tuple[float, float, float], float]], float]:
@@ -417,7 +430,7 @@ def _env_path(c: _Checker, value: Any, key: str, base_dir: Path) -> Path:
     return path
 
 
-def _segments(c: _Checker, value: Any) -> list[Segment]:
+def _segments(c: _Checker, value: Any, arm: Any = None, base_dir: Path | None = None) -> list[Segment]:
     items = c.list_(value, "motion.segment")
     if not items:
         raise c.fail("motion.segment", items, "at least one segment is required")
@@ -425,18 +438,49 @@ def _segments(c: _Checker, value: Any) -> list[Segment]:
     first_index: dict[str, int] = {}
     for i, item in enumerate(items):
         key = f"motion.segment[{i}]"
-        c.table(item, key, ("name", "waypoints"))
+        c.table(item, key, ("name", "joints", "joints_csv") if arm is not None else ("name", "waypoints"))
         # Names are free text on purpose: they are never spliced into model text unsanitised.
         name = c.string(c.required(item, key, "name"), f"{key}.name", nonempty=True)
         if name in first_index:
             raise c.fail(f"{key}.name", name, f"duplicate segment name (also motion.segment[{first_index[name]}])")
         first_index[name] = i
+        if arm is not None:
+            segments.append(Segment(name=name, waypoints=_joint_waypoints(c, item, key, arm, base_dir or Path("."))))
+            continue
         wps = c.list_(c.required(item, key, "waypoints"), f"{key}.waypoints")
         if len(wps) < 2:
             raise c.fail(f"{key}.waypoints", wps, "a polyline needs at least two points")
         pts = [c.coordinate(w, f"{key}.waypoints[{j}]") for j, w in enumerate(wps)]
         segments.append(Segment(name=name, waypoints=np.array(pts, dtype=float).reshape(-1, 3)))
     return segments
+
+
+def _joint_waypoints(c: _Checker, item: dict, key: str, arm: Any, base_dir: Path) -> np.ndarray:
+    """An arm segment's waypoints (k, D): ``joints = [[...], ...]`` radians/metres in the URDF's actuated
+    joint order, or ``joints_csv`` (a header of joint names); each within the joint limits."""
+    from .robot.trajectory import check_limits, read_joints_csv
+    names = arm.arm.joints
+    if ("joints" in item) == ("joints_csv" in item):
+        raise c.fail(f"{key}.joints", _MISSING, "give joints (a list of waypoints) or joints_csv (a file), one of them")
+    if "joints_csv" in item:
+        path = _env_path(c, item["joints_csv"], f"{key}.joints_csv", base_dir)
+        q = read_joints_csv(path, names, str(item["joints_csv"]))
+        where = f"{key}.joints_csv"
+    else:
+        rows = c.list_(item["joints"], f"{key}.joints")
+        out = []
+        for j, row in enumerate(rows):
+            rk = f"{key}.joints[{j}]"
+            vals = c.list_(row, rk)
+            if len(vals) != len(names):
+                raise c.fail(rk, vals, f"needs {len(names)} values, one per actuated joint ({', '.join(names)})")
+            out.append([c.number(v, f"{rk}[{i}]") for i, v in enumerate(vals)])
+        q = np.array(out, dtype=float).reshape(-1, len(names))
+        where = f"{key}.joints"
+    if len(q) < 2:
+        raise c.fail(where, q.tolist(), "a segment needs at least two waypoints")
+    check_limits(arm.arm, q, where, c.file)
+    return q
 
 
 def _behaviour(c: _Checker, value: Any, segments: list[Segment]) -> tuple[str, dict[str, list[str]]]:

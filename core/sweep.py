@@ -88,7 +88,8 @@ def run_cell(cell: Cell | dict) -> dict[str, Any]:
     t0 = time.perf_counter()
     problem = load_problem(c.scenario, c.max)
     cls = plugins.get_backend(c.backend)
-    enc = plugins.get_encoding(c.encoding or cls.preferred_encoding)()
+    from .cli import default_encoding
+    enc = plugins.get_encoding(c.encoding or default_encoding(problem, cls))()
     out = run(problem, cls(), plugins.get_refiner(c.refine)(), enc, c.base, paper_mode=c.paper_mode,
               timeout=c.timeout)
     cex = out.counterexample

@@ -1,0 +1,321 @@
+"""A URDF arm as the loop sees it: link covers of spheres following the joints, and exact link contact.
+
+The model checker sees the arm as spheres (each link's collision shapes covered by spheres, padding added,
+:mod:`.cover`) whose centres follow forward kinematics (:mod:`.kinematics`). Between two poses the joints move
+on the straight joint-space line; a point of a sphere travels at most ``coeff @ |dq|`` (the chain bound of
+:func:`.kinematics.motion_coefficients`, plus the sphere's radius on every revolute joint of its chain), so the
+inflation of each sphere is half of its own bound (docs/geometry.md).
+
+UNSAFE is confirmed on the arm as it is: along each step of a run, the first configuration at which a link's
+exact collision shape (box, cylinder, sphere, mesh triangles), grown by the padding, comes within the clearance
+of a SOLID Max-resolution voxel (:func:`.shapes.shape_box_witness`, a pair of points, one in the shape and one
+in the voxel). The search bisects the step in joint space and discards a part only when every cover sphere
+stays farther than its half motion bound from every SOLID voxel (a lower bound: the cover contains the shape).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..body import Body
+from ..contact import Contact, contact_reach, point_box_distance, solid_voxels_near
+from .cells import cell_sphere, initial_cells, split
+from .kinematics import link_transforms, motion_coefficients
+from .shapes import shape_box_witness
+from .trajectory import count_joint_poses, sample_joint_path
+from .urdf import Arm, Shape, hull_points
+
+#: parts of a step narrower than this (metres of motion bound) are not bisected further by the contact search
+CONTACT_RESOLUTION = 1e-7
+#: how many configurations one step's exact contact search may visit
+MAX_CONTACT_NODES = 512
+
+
+@dataclass
+class Part:
+    """What can touch: a link's collision shapes, or a payload carried on some segments (``segments``).
+
+    cells : (shape index, lo (3,), hi (3,)) in that shape's frame, one cover sphere each (:mod:`.cells`)"""
+
+    name: str
+    link: str
+    shapes: list[Shape]
+    segments: frozenset[str] | None = None   # None: always there
+    cells: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
+    centres: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (k, 3) link frame, set by the body
+    radii: np.ndarray = field(default_factory=lambda: np.zeros(0))          # (k,) metres, padding included
+
+    def cover(self, padding: float) -> tuple[np.ndarray, np.ndarray]:
+        """(centres (k, 3) metres in the link frame, radii (k,) metres with ``padding``)."""
+        cen, rad = [], []
+        for i, lo, hi in self.cells:
+            sh = self.shapes[i]
+            c, r = cell_sphere(sh, lo, hi)
+            cen.append(sh.origin[:3, :3] @ c + sh.origin[:3, 3])
+            rad.append(r + padding)
+        return np.asarray(cen, dtype=float).reshape(-1, 3), np.asarray(rad, dtype=float)
+
+
+class ArmBody(Body):
+    """An arm: a configuration is its joint values (D,)."""
+
+    part_kind = "link"
+
+    def __init__(self, arm: Arm, parts: list[Part], *, padding: float = 0.0, cover_radius: float = 0.08,
+                 tool: str | None = None, given_spheres: bool = False) -> None:
+        self.arm, self.parts, self.padding, self.cover_radius = arm, parts, float(padding), float(cover_radius)
+        self.given_spheres = given_spheres
+        self.tool = tool or ("tool0" if any(j.child == "tool0" for j in arm.tree) else arm.tree[-1].child)
+        for p in parts:
+            if not p.cells:
+                p.cells = [(i, lo, hi) for i, sh in enumerate(p.shapes) for lo, hi in initial_cells(sh, cover_radius)]
+        self.cover_refinements = 0
+        self._index()
+
+    def copy(self) -> ArmBody:
+        """An independent copy (the loop refines the cover of its own)."""
+        import copy
+        out = copy.copy(self)
+        out.parts = [copy.copy(p) for p in self.parts]
+        for p in out.parts:
+            p.cells = list(p.cells)
+        out._index()
+        return out
+
+    def refine_sphere(self, s: int) -> bool:
+        """Split cover sphere ``s`` into the spheres of its cell's halves (:func:`.cells.split`); False when it
+        cannot be split (a sphere shape, or already tiny). Sphere ids change."""
+        part = self.parts[int(self.sphere_part[s])]
+        k = int(s - np.flatnonzero(self.sphere_part == self.sphere_part[s])[0])
+        i, lo, hi = part.cells[k]
+        kids = split(part.shapes[i], lo, hi)
+        if not kids:
+            return False
+        part.cells[k:k + 1] = [(i, a, b) for a, b in kids]
+        self.cover_refinements += 1
+        self._index()
+        return True
+
+    def _index(self) -> None:
+        for p in self.parts:
+            p.centres, p.radii = p.cover(self.padding)
+        self.sphere_part = np.concatenate([np.full(len(p.cells), i) for i, p in enumerate(self.parts)]).astype(int)
+        self.local = np.concatenate([p.centres for p in self.parts]).reshape(-1, 3)
+        self.radii = np.concatenate([p.radii for p in self.parts]).astype(float)
+        self.owners = [self.parts[i].name for i in self.sphere_part]
+        revolute = np.array([k != "prismatic" for k in self.arm.kinds])
+        rows = []
+        for p in self.parts:
+            c = motion_coefficients(self.arm, p.link, p.centres)                  # (k, D)
+            # every point of a sphere is within its radius of the centre: r more from each revolute axis it
+            # turns about (joints on its chain have a positive coefficient)
+            rows.append(c + np.where((c > 0) & revolute[None, :], p.radii[:, None], 0.0))
+        self.coeff = np.concatenate(rows).reshape(-1, self.arm.dof)              # (S, D)
+        # per part: the largest coefficient over its shapes (convex in the point: at a hull point), with the
+        # padding as for a sphere's radius
+        pc = []
+        for p in self.parts:
+            pts = np.concatenate([hull_points(sh) for sh in p.shapes])
+            c = motion_coefficients(self.arm, p.link, pts).max(axis=0)
+            pc.append(c + np.where((c > 0) & revolute, self.padding, 0.0))
+        self.part_coeff = np.asarray(pc).reshape(-1, self.arm.dof)               # (P, D)
+
+    def describe(self) -> str:
+        links = len({p.link for p in self.parts if p.segments is None})
+        how = ("given spheres" if self.given_spheres
+               else f"a cover of spheres (radius at most {self.cover_radius:g} m before refinement)")
+        pad = f", padding {self.padding:g} m" if self.padding else ""
+        return f"arm {self.arm.name!r}: {links} link(s) as {how}, {self.n_spheres} spheres{pad}"
+
+    def refine_cover(self, config: np.ndarray, sphere: int, inflation: np.ndarray, clearance: float,
+                     occupancy: np.ndarray, translate: np.ndarray, voxel_size: float) -> int:
+        part = int(self.sphere_part[sphere])
+        h = np.asarray(inflation, dtype=float)
+        exact = self.exact_at(config, clearance, occupancy, translate, voxel_size, parts=[part],
+                              horizon=float(h.max()))[0]["margin"]
+        if exact <= h[sphere]:
+            return 0  # the shape itself comes within the inflation: the motion is to blame
+        gaps, _ = self._sphere_gaps(self.centres(config)[:, 0, :], h + clearance + voxel_size, occupancy,
+                                    translate, voxel_size)
+        # every sphere of the part whose inflated cover touches here, last first (ids after a split shift)
+        mine = np.flatnonzero((gaps - clearance <= h + 1e-12) & (self.sphere_part == part))
+        return int(sum(self.refine_sphere(int(s)) for s in sorted(mine.tolist(), reverse=True)))
+
+    # ------------------------------------------------------------ kinematics
+
+    def _frames(self, configs: np.ndarray) -> dict[str, np.ndarray]:
+        return link_transforms(self.arm, np.asarray(configs, dtype=float).reshape(-1, self.arm.dof))
+
+    def centres(self, configs: np.ndarray) -> np.ndarray:
+        frames = self._frames(configs)
+        out = []
+        for p in self.parts:
+            T = frames[p.link]                                                   # (n, 4, 4)
+            out.append(np.einsum("nij,kj->kni", T[:, :3, :3], p.centres) + T[None, :, :3, 3])
+        return np.concatenate(out, axis=0)
+
+    def point(self, configs: np.ndarray) -> np.ndarray:
+        return self._frames(configs)[self.tool][:, :3, 3]
+
+    def step_bounds(self, ca: np.ndarray, cb: np.ndarray) -> np.ndarray:
+        dq = np.abs(np.asarray(cb, float).reshape(-1, self.arm.dof) - np.asarray(ca, float).reshape(-1, self.arm.dof))
+        return self.coeff @ dq.T
+
+    def sampling(self, step: float) -> dict:
+        """build_pose_graph's keywords: joint-space sampling so that no sphere point moves more than ``step``."""
+        cmax = self.coeff.max(axis=0)
+        return {"sample": lambda w: sample_joint_path(w, cmax, step),
+                "count": lambda w: count_joint_poses(w, cmax, step), "point": self.point}
+
+    # ------------------------------------------------------------ distances
+
+    def _sphere_gaps(self, centres: np.ndarray, far: np.ndarray, occ: np.ndarray, translate: np.ndarray,
+                     vs: float) -> tuple[np.ndarray, np.ndarray]:
+        """centres (S, 3) -> per sphere: (least distance from its surface to a SOLID voxel within ``far`` (S,)
+        metres of it, inf if none; that voxel (S, 3)). One window of voxels per part."""
+        gaps = np.full(self.n_spheres, np.inf)
+        which = np.zeros((self.n_spheres, 3), dtype=np.int64)
+        for i in range(len(self.parts)):
+            sel = np.flatnonzero(self.sphere_part == i)
+            if not len(sel):
+                continue
+            c, r = centres[sel], self.radii[sel]
+            pad = (r + far[sel])[:, None]
+            vox = solid_voxels_near(occ, translate, vs, (c - pad).min(axis=0), (c + pad).max(axis=0))
+            if not len(vox):
+                continue
+            lo = translate + vox * vs
+            for a in range(0, len(vox), 1 << 16):  # (k, n) distances, a bounded slice of voxels at a time
+                d = point_box_distance(c[:, None, :], lo[None, a:a + (1 << 16)], lo[None, a:a + (1 << 16)] + vs)
+                k = np.argmin(d, axis=1)
+                dk = d[np.arange(len(sel)), k] - r
+                better = dk < gaps[sel]
+                gaps[sel[better]] = dk[better]
+                which[sel[better]] = vox[a + k[better]]
+        return gaps, which
+
+    def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
+                    translate: np.ndarray, voxel_size: float) -> tuple[float, tuple[int, int, int]]:
+        # a lower bound for the cover: every configuration of the step is within half the bound of an end
+        half = 0.5 * self.step_bounds(ca, cb)[:, 0]
+        far = half + clearance + voxel_size
+        ends = [self._sphere_gaps(self.centres(c)[:, 0, :], far, occupancy, translate, voxel_size) for c in (ca, cb)]
+        gaps = np.minimum(ends[0][0], ends[1][0]) - half - clearance
+        s = int(np.argmin(gaps))
+        v = ends[0][1][s] if ends[0][0][s] <= ends[1][0][s] else ends[1][1][s]
+        return float(gaps[s]), (int(v[0]), int(v[1]), int(v[2]))
+
+    # ------------------------------------------------------------ exact contact
+
+    def _part_gaps(self, centres: np.ndarray, horizon: np.ndarray, clearance: float, occ: np.ndarray,
+                   translate: np.ndarray, vs: float) -> np.ndarray:
+        """(P,) metres: a lower bound of each part's margin (distance of the padded shape beyond the clearance
+        from every SOLID voxel) from its cover at ``centres`` (S, 3), looking ``horizon`` (P,) metres out."""
+        far = horizon[self.sphere_part] + clearance + vs
+        gaps, _ = self._sphere_gaps(centres, far, occ, translate, vs)
+        out = np.full(len(self.parts), np.inf)
+        np.minimum.at(out, self.sphere_part, gaps - clearance)
+        return out
+
+    def exact_at(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
+                 voxel_size: float, parts: list[int] | None = None, horizon: float = 0.0) -> list[dict]:
+        """The exact margins of ``parts`` (default all) at one configuration: per part {part, margin, voxel,
+        point}, margin = the witness distance from the padded shape minus the clearance (<= 0: contact up to
+        FLOAT_TOL); only SOLID voxels within ``horizon`` metres beyond the clearance of its cover are looked at
+        (none: margin inf)."""
+        frames = self._frames(config)
+        reach = self.padding + clearance
+        out = []
+        for i in range(len(self.parts)) if parts is None else parts:
+            p = self.parts[i]
+            T = frames[p.link][0]
+            cw = p.centres @ T[:3, :3].T + T[:3, 3]
+            pad = p.radii + clearance + horizon
+            lo_w, hi_w = (cw - pad[:, None]).min(axis=0), (cw + pad[:, None]).max(axis=0)
+            vox = solid_voxels_near(occupancy, translate, voxel_size, lo_w, hi_w)
+            best: dict[str, Any] = {"part": i, "margin": np.inf, "voxel": None, "point": None}
+            if len(vox):
+                lo = translate + vox * voxel_size
+                # a lower bound per voxel from the cover (it contains the padded shape); only voxels some
+                # sphere comes near, nearest first, in batches until the bound passes the best witness
+                d = point_box_distance(cw[:, None, :], lo[None], lo[None] + voxel_size) - p.radii[:, None]
+                lb = d.min(axis=0) + self.padding                                  # of the bare shapes
+                keep = np.flatnonzero(lb <= reach + horizon)
+                order = keep[np.argsort(lb[keep], kind="stable")]
+                for a in range(0, len(order), 64):
+                    sel = order[a:a + 64]
+                    if lb[sel[0]] - reach > best["margin"]:
+                        break
+                    for shape in p.shapes:
+                        dist, ps, pb = shape_box_witness(shape, T, lo[sel], lo[sel] + voxel_size)
+                        k = int(np.argmin(dist))
+                        m = float(dist[k]) - reach
+                        if dist[k] <= contact_reach(reach):
+                            m = min(m, 0.0)
+                        v = vox[sel[k]]
+                        if (m, tuple(v)) < (best["margin"], best["voxel"] or ()):  # ties: the lowest voxel index
+                            best.update(margin=m, voxel=(int(v[0]), int(v[1]), int(v[2])),
+                                        point=0.5 * (ps[k] + pb[k]), distance=float(dist[k]) - self.padding)
+            out.append(best)
+        return out
+
+    def step_contact(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
+                     translate: np.ndarray, voxel_size: float) -> tuple[float, dict] | None:
+        """The first exact contact along the joint-space step ca -> cb: (t, contact) or None.
+
+        Conservative advancement: at t, each part's exact margin m_p (from the witness distance) and its
+        motion bound b_p over the whole step (every point of the padded shape travels at most b_p dt over dt)
+        allow t to advance by min_p m_p / b_p without a contact. Parts whose cover stays farther than their
+        remaining motion are dropped. At most MAX_CONTACT_NODES evaluations (then None: not shown)."""
+        ca, cb = np.asarray(ca, float), np.asarray(cb, float)
+        dq = np.abs(cb - ca)
+        bound = self.part_coeff @ dq                                              # (P,)
+        args = (clearance, occupancy, translate, voxel_size)
+        active = list(range(len(self.parts)))
+        t = 0.0
+        for _ in range(MAX_CONTACT_NODES):
+            c = ca + t * (cb - ca)
+            horizon = bound * (1.0 - t)
+            lower = self._part_gaps(self.centres(c)[:, 0, :], horizon, *args)
+            active = [i for i in active if lower[i] <= horizon[i] + 1e-12]
+            if not active:
+                return None
+            found = self.exact_at(c, *args, parts=active, horizon=float(horizon[active].max()))
+            hit = min(found, key=lambda f: f["margin"])
+            if hit["margin"] <= 0.0:
+                return t, hit
+            # the witness distance is the true one up to its convergence (~1e-9 m): keep that much back
+            dt = min((f["margin"] - 1e-9) / bound[f["part"]] if bound[f["part"]] > 0 else np.inf for f in found)
+            if dt <= 0 or t + max(dt, 0.0) >= 1.0:
+                if t < 1.0 and dt > 0:
+                    t = 1.0  # free up to the end: look at the end itself once
+                    continue
+                if dt <= 0:
+                    t = t + CONTACT_RESOLUTION / max(float(bound.max()), 1e-300)
+                    if t >= 1.0:
+                        return None
+                    continue
+                return None
+            t += dt
+        return None
+
+    def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
+                      voxel_size: float, steps: set[int] | None = None) -> Contact | None:
+        run = np.asarray(run, dtype=float).reshape(-1, self.arm.dof)
+        for k in range(len(run)):
+            if steps is not None and k not in steps:
+                continue
+            a = run[k - 1] if k > 0 else run[0]
+            found = self.step_contact(a, run[k], clearance, occupancy, translate, voxel_size)
+            if found is None:
+                continue
+            t, hit = found
+            part = self.parts[hit["part"]]
+            return Contact(step=k, fraction=t if k > 0 else 0.0, position=np.asarray(hit["point"]),
+                           voxel=hit["voxel"], distance=float(hit["distance"]),
+                           penetration=max(0.0, clearance - float(hit["distance"])), sphere=-1,
+                           part=part.name, config=a + t * (run[k] - a))
+        return None
