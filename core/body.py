@@ -49,15 +49,23 @@ class Body:
         raise NotImplementedError
 
     def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                      voxel_size: float, steps: set[int] | None = None) -> Contact | None:
+                      voxel_size: float, steps: set[int] | None = None,
+                      segments: list[str] | None = None) -> Contact | None:
         """The first exact contact of the run through configurations (k, D), or None (none proved).
 
         ``steps``: only these steps (k: the motion from run[k - 1] to run[k]; 0: the initial pose) can hold
-        a contact (the caller knows the others are clear); None: all."""
+        a contact (the caller knows the others are clear); None: all. ``segments``: each run pose's segment
+        (what the robot carries on the step into it)."""
         raise NotImplementedError
 
+    def present(self, segment_of: np.ndarray, names: list[str],
+                successors: list[tuple[int, ...]]) -> np.ndarray | None:
+        """(S, P) bool: where each sphere exists (a payload only where carried); None: everywhere."""
+        del segment_of, names, successors
+        return None
+
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
-                    translate: np.ndarray, voxel_size: float) -> tuple[float, tuple[int, int, int]]:
+                    translate: np.ndarray, voxel_size: float, segment: str | None = None) -> tuple[float, tuple[int, int, int]]:
         """How far (metres) the robot moving ca -> cb stays beyond its reach (radius + clearance) from every
         SOLID voxel, as the motion refinement measures it (negative: a contact), and the nearest voxel."""
         raise NotImplementedError
@@ -118,12 +126,14 @@ class SphereBody(Body):
         return np.broadcast_to(d, (self.n_spheres, len(d))).copy()
 
     def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                      voxel_size: float, steps: set[int] | None = None) -> Contact | None:
-        del steps  # exact and cheap for spheres: the whole run
+                      voxel_size: float, steps: set[int] | None = None,
+                      segments: list[str] | None = None) -> Contact | None:
+        del steps, segments  # exact and cheap for spheres: the whole run; the gripper carries nothing
         return first_contact(run, self.spheres, clearance, occupancy, translate, voxel_size)
 
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
-                    translate: np.ndarray, voxel_size: float) -> tuple[float, tuple[int, int, int]]:
+                    translate: np.ndarray, voxel_size: float, segment: str | None = None) -> tuple[float, tuple[int, int, int]]:
+        del segment
         # exact for spheres: each centre moves on the straight segment
         best, which = np.inf, (0, 0, 0)
         ca, cb = np.asarray(ca, float), np.asarray(cb, float)

@@ -89,7 +89,7 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
             near = set(_touching_solid(stencil, g.occupancy, run))
             steps = {k for k, p in enumerate(run) if p in near or (k > 0 and run[k - 1] in near)}
         return body.first_contact(graph.configs[run], stencil.clearance, g.occupancy, g.translate, g.voxel_size,
-                                  steps)
+                                  steps, [graph.segment_names[int(graph.segment_of[q])] for q in run])
 
     cex.contact = contact_of(poses)
     if cex.contact is not None and cex.contact.step < len(steps) - 1:

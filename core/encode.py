@@ -164,12 +164,12 @@ def touched_rows(stencil: Stencil, abstraction: Abstraction,
     """For every row (sphere, pose): the SOLID leaves its inflated sphere touches, as a list of Max voxels.
 
     Returns (first (S*P,), count (S*P,), voxel (E, 3) int) with the row r's entries at first[r]..+count[r]."""
-    from .geometry import EXACT_SLACK
+    from .geometry import exact_limit
     S, P = stencil.n_spheres, stencil.n_poses
     c = stencil.centre.reshape(-1, 3)                                     # (S*P, 3) voxel units
-    lim = (stencil.rho.reshape(-1) ** 2) * (1 + EXACT_SLACK) + EXACT_SLACK
+    lim = exact_limit(stencil.rho.reshape(-1))                            # -1: an absent sphere
     lo, size = solid_leaf_boxes(abstraction)
-    reach = np.sqrt(lim)
+    reach = np.sqrt(np.maximum(lim, 0.0))
     # only leaves some sphere may reach
     near = np.all((lo <= (c + reach[:, None]).max(axis=0)) & (lo + size[:, None] >= (c - reach[:, None]).min(axis=0)),
                   axis=1)

@@ -45,8 +45,15 @@ class StencilError(InputError):
 
 
 def _rho_threshold(rho: np.ndarray, q: int) -> np.ndarray:
-    # a hair of slack so that float rounding can only make the test more inclusive
-    return np.floor((rho * q) ** 2 * (1 + 1e-12) + 1e-9).astype(np.int64)
+    # a hair of slack so that float rounding can only make the test more inclusive; an absent sphere (rho < 0,
+    # a payload not carried at that pose) touches nothing
+    return np.where(rho < 0, -1, np.floor((np.maximum(rho, 0) * q) ** 2 * (1 + 1e-12) + 1e-9)).astype(np.int64)
+
+
+def exact_limit(rho: np.ndarray) -> np.ndarray:
+    """The exact rows' bound on the squared centre-to-voxel distance (voxel units), -1 for absent spheres."""
+    rho = np.asarray(rho, dtype=float)
+    return np.where(rho < 0, -1.0, rho ** 2 * (1 + EXACT_SLACK) + EXACT_SLACK)
 
 
 @dataclass
@@ -61,7 +68,8 @@ class Stencil:
     probe_reach  : R, probe offsets range over -R..R per axis (for every sphere)
     gap2         : ((2R+1) * Q,) int, squared gap by (offset + R) * Q + subcell
     threshold    : (S, P) int, the largest allowed sum of squared gaps per row
-    rho          : (S, P) float, inflated radius per row in voxels (radius + clearance + inflation)
+    rho          : (S, P) float, inflated radius per row in voxels (radius + clearance + inflation); -1 where
+                   the sphere is absent (a payload on a pose that does not carry it)
     exact        : rows made exact: (sphere, pose) -> (zlo, zhi), each (2R+1, 2R+1) int by (ox+R, oy+R)
     """
 
@@ -103,9 +111,11 @@ class Stencil:
 
     @classmethod
     def from_centres(cls, centres: np.ndarray, radii: np.ndarray, inflation: np.ndarray, translate: np.ndarray,
-                     voxel_size: float, max_res: int, clearance: float = 0.0, q: int = SUBCELLS) -> Stencil:
+                     voxel_size: float, max_res: int, clearance: float = 0.0, q: int = SUBCELLS,
+                     present: np.ndarray | None = None) -> Stencil:
         """Spheres whose centres differ per pose (an arm): centres (S, P, 3) metres in the world; radii (S,)
-        metres; inflation (S, P) metres per sphere and pose (``Body.inflation``)."""
+        metres; inflation (S, P) metres per sphere and pose (``Body.inflation``); present (S, P) bool, where
+        each sphere exists (None: everywhere)."""
         radii = np.asarray(radii, dtype=float).reshape(-1)
         cen = np.asarray(centres, dtype=float).reshape(len(radii), -1, 3)
         infl = np.broadcast_to(np.asarray(inflation, dtype=float), cen.shape[:2])
@@ -126,7 +136,7 @@ class Stencil:
                  np.zeros((s, 0), dtype=np.int64), np.zeros((s, 0)), max_res,
                  [float(r) for r in radii], [(0.0, 0.0, 0.0)] * s,
                  float(clearance), float(voxel_size), np.asarray(translate, dtype=float), q)
-        st.add_poses(cen, infl)
+        st.add_poses(cen, infl, present)
         return st
 
     # ------------------------------------------------------------ building and changing rows
@@ -135,7 +145,7 @@ class Stencil:
         """(n,) or (S, n) metres -> (S, n)."""
         return np.broadcast_to(np.asarray(inflation, dtype=float), (self.n_spheres, n))
 
-    def add_poses(self, centres: np.ndarray, inflation: np.ndarray) -> None:
+    def add_poses(self, centres: np.ndarray, inflation: np.ndarray, present: np.ndarray | None = None) -> None:
         """Append poses: sphere centres (S, n, 3) metres in the world (or pose points (n, 3) for a gripper
         built with offsets) and their inflation (S, n) or (n,) metres; their ids follow the last."""
         cen = np.asarray(centres, dtype=float)
@@ -147,6 +157,8 @@ class Stencil:
         cv = np.clip(cv, -(self.probe_reach + 1), self.max_res + self.probe_reach)
         infl = self._rows_inflation(inflation, cen.shape[1])
         rho = (np.asarray(self.radii)[:, None] + self.clearance + infl) / self.voxel_size
+        if present is not None:
+            rho = np.where(present, rho, -1.0)
         self.centre = np.concatenate([self.centre, c], axis=1)
         self.centre_voxel = np.concatenate([self.centre_voxel, cv], axis=1)
         self.subcell = np.concatenate([self.subcell, sub], axis=1)
@@ -158,6 +170,7 @@ class Stencil:
         poses = np.asarray(poses, dtype=np.int64)
         infl = self._rows_inflation(inflation, len(poses))
         rho = (np.asarray(self.radii)[:, None] + self.clearance + infl) / self.voxel_size
+        rho = np.where(self.rho[:, poses] < 0, -1.0, rho)  # an absent sphere stays absent
         self.rho[:, poses] = rho
         self.threshold[:, poses] = _rho_threshold(rho, self.q)
         for s in range(self.n_spheres):
@@ -174,7 +187,7 @@ class Stencil:
             lo = self.centre_voxel[s, p][:, None] + o[None, :]                 # (3, 2R+1) voxel index
             g = np.maximum(0.0, np.maximum(lo - x[:, None], x[:, None] - (lo + 1)))
             g2 = g * g
-            lim = self.rho[s, p] ** 2 * (1 + EXACT_SLACK) + EXACT_SLACK
+            lim = float(exact_limit(self.rho[s, p]))
             ok = (g2[0][:, None, None] + g2[1][None, :, None] + g2[2][None, None, :]) <= lim  # (ox, oy, oz)
             anyz = ok.any(axis=2)
             zlo = np.where(anyz, np.argmax(ok, axis=2) - r, r + 1)
@@ -252,7 +265,7 @@ class Stencil:
                 continue
             x = self.centre[s, p]
             gap = np.maximum(0.0, np.maximum(v - x, x - (v + 1)))
-            far = np.sum(gap * gap, axis=1) > self.rho[s, p] ** 2 * (1 + EXACT_SLACK) + EXACT_SLACK
+            far = np.sum(gap * gap, axis=1) > exact_limit(self.rho[s, p])
             out += [(s, int(pp)) for pp in np.unique(p[far]) if (s, int(pp)) not in self.exact]
         return out
 

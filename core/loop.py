@@ -90,7 +90,8 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) 
     clearance = float(getattr(scenario, "clearance", 0.0))
     centres = body.centres(graph.configs)                                                   # (S, P, 3)
     stencil = Stencil.from_centres(centres, body.radii, inflation, grid.translate, grid.voxel_size,
-                                   grid.resolution, clearance)
+                                   grid.resolution, clearance,
+                                   present=body.present(graph.segment_of, graph.segment_names, graph.successors))
     if isinstance(body, SphereBody):
         stencil.offsets_m = [tuple(float(v) for v in o) for o in body.offsets]  # type: ignore[misc]
     warnings = list(scenario.warnings)
@@ -444,7 +445,8 @@ def _rebuild(problem: Problem, body: Body, graph: PoseGraph, old: Stencil, unres
     g = problem.grid
     cfg = graph.configs
     stencil = Stencil.from_centres(body.centres(cfg), body.radii, body.inflation(cfg, graph.edges(), graph.n_poses),
-                                   g.translate, g.voxel_size, g.resolution, old.clearance)
+                                   g.translate, g.voxel_size, g.resolution, old.clearance,
+                                   present=body.present(graph.segment_of, graph.segment_names, graph.successors))
     if unresolved:
         aside = np.array(sorted(unresolved), dtype=np.int64)
         stencil.set_inflation(aside, np.zeros(len(aside)))
@@ -481,7 +483,8 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
     settled: dict[int, bool] = {}  # pose -> every step at it is as fine as the tolerance allows, and misses
     for (a, b) in graph.edges_of(hit_poses.tolist()):
         ca, cb = cfg[a], cfg[b]
-        gap, voxel = body.step_margin(ca, cb, stencil.clearance, g.occupancy, g.translate, g.voxel_size)
+        seg_b = graph.segment_names[int(graph.segment_of[b])]
+        gap, voxel = body.step_margin(ca, cb, stencil.clearance, g.occupancy, g.translate, g.voxel_size, seg_b)
         if p in (a, b) and gap < focus_gap:
             focus_gap, focus_voxel = gap, voxel
         half = _half_bound(body, ca, cb)
@@ -489,7 +492,7 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
         for q in (a, b):
             settled[q] = settled.get(q, True) and grazes
         if gap > contact_tol:
-            cuts = _adaptive_cuts(body, stencil, g, ca, cb, gap, 0.0, 1.0, tolerance, budget)
+            cuts = _adaptive_cuts(body, stencil, g, ca, cb, gap, 0.0, 1.0, tolerance, budget, seg_b)
             if cuts:
                 parts[(a, b)] = cuts
         elif p in (a, b) and half > tolerance:
@@ -507,7 +510,9 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
     new = graph.resample(parts, None if graph.joints is None else body.point)
     cfg = graph.configs
     h2 = body.inflation(cfg, graph.edges(), graph.n_poses)
-    stencil.add_poses(body.centres(cfg[n_before:]), h2[:, n_before:])
+    present = body.present(graph.segment_of, graph.segment_names, graph.successors)
+    stencil.add_poses(body.centres(cfg[n_before:]), h2[:, n_before:],
+                      None if present is None else present[:, n_before:])
     changed = np.flatnonzero(np.any(h2[:, :n_before] != h, axis=0))
     if len(changed):
         stencil.set_inflation(changed, h2[:, changed])
@@ -540,7 +545,8 @@ def _poses_touching_solid(stencil: Stencil, occ: np.ndarray) -> np.ndarray:
 
 
 def _adaptive_cuts(body: Body, stencil: Stencil, g: VoxelGrid, ca: np.ndarray, cb: np.ndarray, gap: float,
-                   t0: float, t1: float, tolerance: float, budget: list[int], depth: int = 0) -> list[float]:
+                   t0: float, t1: float, tolerance: float, budget: list[int], segment: str | None = None,
+                   depth: int = 0) -> list[float]:
     """Fractions in (t0, t1) at which to cut the step ca -> cb (its part t0..t1) so that every part's half motion
     bound is below 0.95 of its own margin (no finer than ``tolerance``): then the inflation of every pose on it
     stays below its distance to the SOLID voxels (docs/geometry.md). Bisection: fine only near the miss."""
@@ -552,10 +558,11 @@ def _adaptive_cuts(body: Body, stencil: Stencil, g: VoxelGrid, ca: np.ndarray, c
     budget[0] -= 1
     m = ca + tm * (cb - ca)
     args = (stencil.clearance, g.occupancy, g.translate, g.voxel_size)
-    gl, _ = body.step_margin(a, m, *args)
-    gr, _ = body.step_margin(m, b, *args)
-    return (_adaptive_cuts(body, stencil, g, ca, cb, max(gl, gap), t0, tm, tolerance, budget, depth + 1) + [tm]
-            + _adaptive_cuts(body, stencil, g, ca, cb, max(gr, gap), tm, t1, tolerance, budget, depth + 1))
+    gl, _ = body.step_margin(a, m, *args, segment)
+    gr, _ = body.step_margin(m, b, *args, segment)
+    return (_adaptive_cuts(body, stencil, g, ca, cb, max(gl, gap), t0, tm, tolerance, budget, segment, depth + 1)
+            + [tm] + _adaptive_cuts(body, stencil, g, ca, cb, max(gr, gap), tm, t1, tolerance, budget, segment,
+                                    depth + 1))
 
 
 def _solid_in_leaf(cex: Counterexample, a: Abstraction | None) -> np.ndarray:

@@ -30,6 +30,8 @@ from .urdf import Arm, Shape, hull_points
 
 #: parts of a step narrower than this (metres of motion bound) are not bisected further by the contact search
 CONTACT_RESOLUTION = 1e-7
+#: cover refinement stops at this many spheres (a cover this fine means a near miss against a flat face)
+MAX_SPHERES = 4000
 #: how many configurations one step's exact contact search may visit
 MAX_CONTACT_NODES = 512
 
@@ -85,19 +87,26 @@ class ArmBody(Body):
         out._index()
         return out
 
+    def refine_spheres(self, spheres: list[int]) -> int:
+        """Split cover spheres into the spheres of their cells' halves (:func:`.cells.split`); returns how many
+        were split (a sphere shape, or one already tiny, is not). Sphere ids change."""
+        done = 0
+        for s in sorted({int(x) for x in spheres}, reverse=True):  # last first: earlier ids stay valid
+            part = self.parts[int(self.sphere_part[s])]
+            k = int(s - np.flatnonzero(self.sphere_part == self.sphere_part[s])[0])
+            i, lo, hi = part.cells[k]
+            kids = split(part.shapes[i], lo, hi)
+            if kids:
+                part.cells[k:k + 1] = [(i, a, b) for a, b in kids]
+                done += 1
+        if done:
+            self.cover_refinements += done
+            self._index()
+        return done
+
     def refine_sphere(self, s: int) -> bool:
-        """Split cover sphere ``s`` into the spheres of its cell's halves (:func:`.cells.split`); False when it
-        cannot be split (a sphere shape, or already tiny). Sphere ids change."""
-        part = self.parts[int(self.sphere_part[s])]
-        k = int(s - np.flatnonzero(self.sphere_part == self.sphere_part[s])[0])
-        i, lo, hi = part.cells[k]
-        kids = split(part.shapes[i], lo, hi)
-        if not kids:
-            return False
-        part.cells[k:k + 1] = [(i, a, b) for a, b in kids]
-        self.cover_refinements += 1
-        self._index()
-        return True
+        """Split one cover sphere (see :meth:`refine_spheres`)."""
+        return self.refine_spheres([s]) == 1
 
     def _index(self) -> None:
         for p in self.parts:
@@ -123,6 +132,26 @@ class ArmBody(Body):
             pc.append(c + np.where((c > 0) & revolute, self.padding, 0.0))
         self.part_coeff = np.asarray(pc).reshape(-1, self.arm.dof)               # (P, D)
 
+    def parts_on(self, segment: str | None) -> list[int]:
+        """The parts present on a step into a pose of ``segment`` (None: every part)."""
+        return [i for i, p in enumerate(self.parts)
+                if segment is None or p.segments is None or segment in p.segments]
+
+    def present(self, segment_of: np.ndarray, names: list[str], successors: list[tuple[int, ...]]) -> np.ndarray | None:
+        """(S, P) bool: a payload's spheres exist at the poses of its segments and at every pose a step into
+        them starts from (where it is picked up); None when the arm carries nothing."""
+        if all(p.segments is None for p in self.parts):
+            return None
+        seg = np.asarray(segment_of)
+        out = np.ones((self.n_spheres, len(seg)), dtype=bool)
+        for i, p in enumerate(self.parts):
+            if p.segments is None:
+                continue
+            carry = np.isin(seg, [names.index(n) for n in p.segments])
+            starts = np.array([any(carry[q] for q in succ) for succ in successors], dtype=bool)
+            out[self.sphere_part == i] = carry | starts
+        return out
+
     def describe(self) -> str:
         links = len({p.link for p in self.parts if p.segments is None})
         how = ("given spheres" if self.given_spheres
@@ -142,7 +171,9 @@ class ArmBody(Body):
                                     translate, voxel_size)
         # every sphere of the part whose inflated cover touches here, last first (ids after a split shift)
         mine = np.flatnonzero((gaps - clearance <= h + 1e-12) & (self.sphere_part == part))
-        return int(sum(self.refine_sphere(int(s)) for s in sorted(mine.tolist(), reverse=True)))
+        if self.n_spheres + len(mine) > MAX_SPHERES:
+            return 0  # the loop goes on with the motion, and ends UNKNOWN if that cannot settle it either
+        return self.refine_spheres(mine.tolist())
 
     # ------------------------------------------------------------ kinematics
 
@@ -173,12 +204,12 @@ class ArmBody(Body):
     # ------------------------------------------------------------ distances
 
     def _sphere_gaps(self, centres: np.ndarray, far: np.ndarray, occ: np.ndarray, translate: np.ndarray,
-                     vs: float) -> tuple[np.ndarray, np.ndarray]:
+                     vs: float, parts: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """centres (S, 3) -> per sphere: (least distance from its surface to a SOLID voxel within ``far`` (S,)
         metres of it, inf if none; that voxel (S, 3)). One window of voxels per part."""
         gaps = np.full(self.n_spheres, np.inf)
         which = np.zeros((self.n_spheres, 3), dtype=np.int64)
-        for i in range(len(self.parts)):
+        for i in range(len(self.parts)) if parts is None else parts:
             sel = np.flatnonzero(self.sphere_part == i)
             if not len(sel):
                 continue
@@ -198,24 +229,24 @@ class ArmBody(Body):
         return gaps, which
 
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
-                    translate: np.ndarray, voxel_size: float) -> tuple[float, tuple[int, int, int]]:
+                    translate: np.ndarray, voxel_size: float, segment: str | None = None) -> tuple[float, tuple[int, int, int]]:
         # a lower bound for the cover: every configuration of the step is within half the bound of an end
         half = 0.5 * self.step_bounds(ca, cb)[:, 0]
         far = half + clearance + voxel_size
-        ends = [self._sphere_gaps(self.centres(c)[:, 0, :], far, occupancy, translate, voxel_size) for c in (ca, cb)]
+        parts = self.parts_on(segment)
+        ends = [self._sphere_gaps(self.centres(c)[:, 0, :], far, occupancy, translate, voxel_size, parts)
+                for c in (ca, cb)]
         gaps = np.minimum(ends[0][0], ends[1][0]) - half - clearance
         s = int(np.argmin(gaps))
         v = ends[0][1][s] if ends[0][0][s] <= ends[1][0][s] else ends[1][1][s]
         return float(gaps[s]), (int(v[0]), int(v[1]), int(v[2]))
 
-    # ------------------------------------------------------------ exact contact
-
     def _part_gaps(self, centres: np.ndarray, horizon: np.ndarray, clearance: float, occ: np.ndarray,
-                   translate: np.ndarray, vs: float) -> np.ndarray:
+                   translate: np.ndarray, vs: float, parts: list[int] | None = None) -> np.ndarray:
         """(P,) metres: a lower bound of each part's margin (distance of the padded shape beyond the clearance
         from every SOLID voxel) from its cover at ``centres`` (S, 3), looking ``horizon`` (P,) metres out."""
         far = horizon[self.sphere_part] + clearance + vs
-        gaps, _ = self._sphere_gaps(centres, far, occ, translate, vs)
+        gaps, _ = self._sphere_gaps(centres, far, occ, translate, vs, parts)
         out = np.full(len(self.parts), np.inf)
         np.minimum.at(out, self.sphere_part, gaps - clearance)
         return out
@@ -263,7 +294,8 @@ class ArmBody(Body):
         return out
 
     def step_contact(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
-                     translate: np.ndarray, voxel_size: float) -> tuple[float, dict] | None:
+                     translate: np.ndarray, voxel_size: float,
+                     parts: list[int] | None = None) -> tuple[float, dict] | None:
         """The first exact contact along the joint-space step ca -> cb: (t, contact) or None.
 
         Conservative advancement: at t, each part's exact margin m_p (from the witness distance) and its
@@ -274,12 +306,12 @@ class ArmBody(Body):
         dq = np.abs(cb - ca)
         bound = self.part_coeff @ dq                                              # (P,)
         args = (clearance, occupancy, translate, voxel_size)
-        active = list(range(len(self.parts)))
+        active = list(range(len(self.parts))) if parts is None else list(parts)
         t = 0.0
         for _ in range(MAX_CONTACT_NODES):
             c = ca + t * (cb - ca)
             horizon = bound * (1.0 - t)
-            lower = self._part_gaps(self.centres(c)[:, 0, :], horizon, *args)
+            lower = self._part_gaps(self.centres(c)[:, 0, :], horizon, *args, parts=active)
             active = [i for i in active if lower[i] <= horizon[i] + 1e-12]
             if not active:
                 return None
@@ -303,13 +335,16 @@ class ArmBody(Body):
         return None
 
     def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                      voxel_size: float, steps: set[int] | None = None) -> Contact | None:
+                      voxel_size: float, steps: set[int] | None = None,
+                      segments: list[str] | None = None) -> Contact | None:
         run = np.asarray(run, dtype=float).reshape(-1, self.arm.dof)
         for k in range(len(run)):
             if steps is not None and k not in steps:
                 continue
             a = run[k - 1] if k > 0 else run[0]
-            found = self.step_contact(a, run[k], clearance, occupancy, translate, voxel_size)
+            # a payload is there on a step into a pose of its segments (it is carried along that step)
+            parts = self.parts_on(None if segments is None else segments[k])
+            found = self.step_contact(a, run[k], clearance, occupancy, translate, voxel_size, parts)
             if found is None:
                 continue
             t, hit = found

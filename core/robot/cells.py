@@ -95,7 +95,29 @@ def split(shape, lo: np.ndarray, hi: np.ndarray) -> list[tuple[np.ndarray, np.nd
         if best is None or worst < best[0] - 1e-15:
             best = (worst, kids)
     assert best is not None
-    return [k for k in best[1] if meets(shape, *k)]
+    kids = best[1]
+    if best[0] >= cell_sphere(shape, lo, hi)[1]:
+        # a whole-cross-section cylinder slab: its halves' spheres are no smaller; its quarters' are
+        kids = [q for k in kids for q in _halves(shape, *k, skip_thin=False)]
+    return [k for k in kids if meets(shape, *k)]
+
+
+def _halves(shape, lo: np.ndarray, hi: np.ndarray, skip_thin: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The cell's two halves across the axis whose larger child sphere is smallest."""
+    edge = hi - lo
+    best: tuple[float, list[tuple[np.ndarray, np.ndarray]]] | None = None
+    for ax in range(3):
+        if skip_thin and edge[ax] < 0.5 * edge.max():
+            continue
+        mid = 0.5 * (lo[ax] + hi[ax])
+        a_hi, b_lo = hi.copy(), lo.copy()
+        a_hi[ax], b_lo[ax] = mid, mid
+        kids = [(lo.copy(), a_hi), (b_lo, hi.copy())]
+        worst = max(cell_sphere(shape, *k)[1] for k in kids)
+        if best is None or worst < best[0] - 1e-15:
+            best = (worst, kids)
+    assert best is not None
+    return best[1]
 
 
 def initial_cells(shape, max_radius: float) -> list[tuple[np.ndarray, np.ndarray]]:

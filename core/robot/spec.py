@@ -68,7 +68,10 @@ def parse_arm(c: Any, robot: dict, base_dir: Path) -> tuple[Any, float, list[dic
                  for link, (cen, rad) in spheres.items()]
     attach = [c.table(t, f"robot.attach[{i}]", ("link", "segments", "boxes", "spheres", "name"))
               for i, t in enumerate(c.list_(robot.get("attach", []), "robot.attach"))]
-    body = ArmBody(arm, parts, padding=padding, cover_radius=cover_radius, tool=tool, given_spheres=given)
+    try:
+        body = ArmBody(arm, parts, padding=padding, cover_radius=cover_radius, tool=tool, given_spheres=given)
+    except ValueError as exc:  # a cover finer than the limit
+        raise c.fail("robot.cover_radius", cover_radius, str(exc)) from None
     return body, clearance, attach
 
 
