@@ -226,23 +226,14 @@ def test_random_splits_keep_the_cover(shape, seed):
     assert_covered(shape, cells, pts)
 
 
-def _spans_cross_section(shape, lo, hi):
-    if shape.kind != "cylinder":
-        return False
-    r = shape.size[0]
-    return lo[0] <= -r and lo[1] <= -r and hi[0] >= r and hi[1] >= r
-
-
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("shape", all_shapes(), ids=_ids(all_shapes()))
 def test_split_children_spheres_are_smaller(shape, seed):
     """Every split child has a smaller sphere than its parent (cells.py: a touching sphere "is replaced by two
-    smaller ones"). Cylinder cells spanning the whole cross-section are the xfail test below."""
+    smaller ones"), cylinder slabs spanning the whole cross-section included (see also the test below)."""
     rng = np.random.default_rng(200 + seed)
 
     def check(parent, kids):
-        if _spans_cross_section(shape, *parent):
-            return
         r = cell_sphere(shape, *parent)[1]
         for a, b in kids:
             assert cell_sphere(shape, a, b)[1] < r, (f"{shape.kind} {shape.size}: split of {parent} gives a child "
@@ -251,12 +242,10 @@ def test_split_children_spheres_are_smaller(shape, seed):
     _split_at_random(shape, [c for c in initial_cells(shape, 0.1)], rng, 40, check)
 
 
-@pytest.mark.xfail(strict=True, reason="cells.split of a cylinder cell that spans the whole cross-section and is "
-                   "shorter than r (its sphere is the axis slab sphere sqrt(r^2 + dz^2/4)) may only cut across x or "
-                   "y (z is 'thin slicing'), and the half-disc children's circumspheres (0.5 sqrt(5 r^2 + dz^2)) "
-                   "are LARGER than the parent: refining such a sphere makes the cover reach farther")
 @pytest.mark.parametrize("radius,length", [(0.045, 0.0), (0.045, 0.03), (0.06, 0.05), (0.06, 0.38)])
 def test_split_of_a_whole_cylinder_slab_gives_smaller_spheres(radius, length):
+    """A whole-cross-section slab shorter than r may not be cut along z; its halves across x or y have larger
+    spheres (0.5 sqrt(5 r^2 + dz^2) > sqrt(r^2 + dz^2/4)): split must give smaller ones (its quarters)."""
     shape = Shape("cylinder", "l", np.eye(4), (radius, length))
     lo, hi = np.array([-radius, -radius, -0.5 * length]), np.array([radius, radius, 0.5 * length])
     cells = [(lo, hi)]
@@ -341,8 +330,8 @@ def test_arm_body_cover_after_refining_spheres():
         n_part = int((body.sphere_part == part).sum())
         if body.refine_sphere(s):
             splits += 1
-            # the part gained at most one sphere (one cell replaced by at most two)
-            assert (body.sphere_part == part).sum() <= n_part + 1
+            # the part gained at most three spheres (one cell replaced by its halves, or a slab's quarters)
+            assert n_part < (body.sphere_part == part).sum() + 1 <= n_part + 4
             assert len(body.radii) == len(body.sphere_part) == len(body.local)
     assert splits > 20 and body.cover_refinements == splits and body.n_spheres >= before
     qs = rng.uniform(np.maximum(arm.lower, -np.pi), np.minimum(arm.upper, np.pi), (4, arm.dof))

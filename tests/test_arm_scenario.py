@@ -145,11 +145,8 @@ def test_other_bad_robot_values(tmp_path, extra, key):
     assert key in line, line
 
 
-@pytest.mark.xfail(strict=True, reason="a cover_radius so small that a shape needs over 100000 cells: "
-                   "cells.initial_cells raises a bare ValueError that nothing turns into an input error, so "
-                   "`voxcegar verify` exits 6 ('internal error: ValueError: cylinder on link 'shoulder_link': more "
-                   "than 100000 spheres ...') instead of 3 naming robot.cover_radius")
 def test_a_cover_radius_too_small_is_an_input_error(tmp_path):
+    """Over 100000 cells for a shape: exit 3 naming robot.cover_radius (it was an internal error, exit 6)."""
     line = input_error(scene(tmp_path, robot=ROBOT + "cover_radius = 1e-7\n"))
     assert "robot.cover_radius" in line, line
 
