@@ -325,10 +325,12 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             if cex.real:  # paper mode: the strategy proved the hit cannot be refined away
                 out.verdict = Verdict.UNSAFE
                 return _finish(out, t0)
-            if not len(_solid_in_leaf(cex, a)):
+            if not len(cex.max_voxels):
                 return _finish(out, t0, reason=f"strategy {refiner.name!r} declared a spurious counterexample real "
-                                               f"({why}), but no voxel the pose touches in the hit leaf is "
-                                               f"SOLID at Max-resolution")
+                                               f"({why}), but no voxel the pose touches is SOLID at "
+                                               f"Max-resolution")
+            # a touched voxel SOLID at Max (in the hit leaf or another one at this pose): the motion or the
+            # cover decides
         # a SOLID Max voxel is hit, but the exact robot does not touch it: refine its cover, or the motion
         g = problem.grid
         if rows or not stencil.loose_rows(np.array([cex.pose]), g.occupancy):

@@ -464,7 +464,10 @@ def _joint_waypoints(c: _Checker, item: dict, key: str, arm: Any, base_dir: Path
         raise c.fail(f"{key}.joints", _MISSING, "give joints (a list of waypoints) or joints_csv (a file), one of them")
     if "joints_csv" in item:
         path = _env_path(c, item["joints_csv"], f"{key}.joints_csv", base_dir)
-        q = read_joints_csv(path, names, str(item["joints_csv"]))
+        try:
+            q = read_joints_csv(path, names, str(item["joints_csv"]))
+        except InputError as exc:
+            raise c.fail(f"{key}.joints_csv", item["joints_csv"], str(exc)) from None
         where = f"{key}.joints_csv"
     else:
         rows = c.list_(item["joints"], f"{key}.joints")

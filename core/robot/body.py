@@ -36,6 +36,32 @@ MAX_SPHERES = 4000
 MAX_CONTACT_NODES = 512
 
 
+def sat_gap(shape: Shape, T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N,) metres: a lower bound of the distance from the shape (placed by link frame ``T``) to each closed box
+    [lo, hi] (N, 3): the largest separation along the 15 separating axes of the shape's oriented bounding box
+    and the box (a gap along any unit axis is at most the distance). Spheres: centre distance minus radius."""
+    F = T @ shape.origin
+    R, c = F[:3, :3], F[:3, 3]
+    mid, half_b = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    if shape.kind == "sphere":
+        return np.maximum(0.0, point_box_distance(c, lo, hi) - float(shape.size[0]))
+    if shape.kind == "box":
+        half_a = 0.5 * np.asarray(shape.size, dtype=float)
+    elif shape.kind == "cylinder":
+        half_a = np.array([shape.size[0], shape.size[0], 0.5 * shape.size[1]], dtype=float)
+    else:
+        v = np.asarray(shape.vertices, dtype=float)
+        vlo, vhi = v.min(axis=0), v.max(axis=0)
+        c, half_a = c + R @ (0.5 * (vlo + vhi)), 0.5 * (vhi - vlo)
+    axes = [R[:, i] for i in range(3)] + list(np.eye(3))
+    axes += [np.cross(R[:, i], e) for i in range(3) for e in np.eye(3)]
+    U = np.array([u / n for u in axes if (n := np.linalg.norm(u)) > 1e-9])          # (k, 3)
+    r_a = np.abs(U @ R) @ half_a                                                    # (k,)
+    r_b = half_b @ np.abs(U).T                                                      # (N, k)
+    sep = np.abs((mid - c) @ U.T) - r_a[None, :] - r_b
+    return np.maximum(0.0, sep.max(axis=1))
+
+
 @dataclass
 class Part:
     """What can touch: a link's collision shapes, or a payload carried on some segments (``segments``).
@@ -273,14 +299,28 @@ class ArmBody(Body):
                 # a lower bound per voxel from the cover (it contains the padded shape); only voxels some
                 # sphere comes near, nearest first, in batches until the bound passes the best witness
                 d = point_box_distance(cw[:, None, :], lo[None], lo[None] + voxel_size) - p.radii[:, None]
-                lb = d.min(axis=0) + self.padding                                  # of the bare shapes
-                keep = np.flatnonzero(lb <= reach + horizon)
-                order = keep[np.argsort(lb[keep], kind="stable")]
-                for a in range(0, len(order), 64):
-                    sel = order[a:a + 64]
-                    if lb[sel[0]] - reach > best["margin"]:
-                        break
-                    for shape in p.shapes:
+                lb_cover = d.min(axis=0) + self.padding                            # of the bare shapes
+                keep = np.flatnonzero(lb_cover <= reach + horizon)
+                for shape in p.shapes if len(keep) else []:
+                    # per shape a sharper lower bound (its bounding box); a witness only where it may touch
+                    lb = np.maximum(lb_cover[keep], sat_gap(shape, T, lo[keep], lo[keep] + voxel_size))
+                    m_lb = float(lb.min()) - reach
+                    if m_lb < best["margin"] and m_lb > 0:
+                        k = int(np.argmin(lb))
+                        v = vox[keep[k]]
+                        best.update(margin=m_lb, voxel=(int(v[0]), int(v[1]), int(v[2])), point=None,
+                                    distance=float(lb[k]) - self.padding)
+                    order = keep[np.argsort(lb, kind="stable")]
+                    lb_sorted = np.sort(lb)
+                    for a in range(0, len(order), 64):
+                        sel = order[a:a + 64]
+                        if lb_sorted[a] > reach:  # the rest cannot touch: their lower bounds give their margin
+                            if lb_sorted[a] - reach < best["margin"]:
+                                v = vox[order[a]]
+                                best.update(margin=float(lb_sorted[a]) - reach, point=None,
+                                            voxel=(int(v[0]), int(v[1]), int(v[2])),
+                                            distance=float(lb_sorted[a]) - self.padding)
+                            break
                         dist, ps, pb = shape_box_witness(shape, T, lo[sel], lo[sel] + voxel_size)
                         k = int(np.argmin(dist))
                         m = float(dist[k]) - reach

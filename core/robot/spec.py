@@ -49,8 +49,14 @@ def parse_arm(c: Any, robot: dict, base_dir: Path) -> tuple[Any, float, list[dic
     clearance = c.length(robot["clearance"], "robot.clearance", zero=True) if "clearance" in robot else 0.0
     cover_radius = (c.length(robot["cover_radius"], "robot.cover_radius") if "cover_radius" in robot
                     else DEFAULT_COVER_RADIUS)
-    arm = load_arm(urdf, packages=packages, mount_translate=translate, mount_rpy=rotate, ignore_links=ignore,
-                   source=str(robot["urdf"]) if (base_dir / str(robot["urdf"])).name else str(urdf))
+    from .urdf import ArmError
+    try:
+        arm = load_arm(urdf, packages=packages, mount_translate=translate, mount_rpy=rotate, ignore_links=ignore,
+                       source=str(robot["urdf"]))
+    except ArmError as exc:  # name the scenario and its key too: the mistake may be in either file
+        key = "robot.ignore_links" if "ignore_links" in str(exc) else "robot.urdf"
+        raise c.fail(key, robot.get("ignore_links") if key == "robot.ignore_links" else robot["urdf"],
+                     str(exc)) from None
     tool = None
     if "tool" in robot:
         tool = c.string(robot["tool"], "robot.tool", nonempty=True)
