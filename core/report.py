@@ -50,6 +50,7 @@ def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: 
         "paper_mode": paper_mode,
         "clearance": problem.clearance,
         "spheres": problem.stencil.n_spheres,
+        "robot": "arm" if getattr(problem.body, "part_kind", "sphere") == "link" else "gripper",
         "counterexample": cex_d,
         "iterations": [vars(it) for it in outcome.iterations],
         "refinements": outcome.refinements,
@@ -137,7 +138,8 @@ def render(report: dict[str, Any], console: Any) -> None:
     console.print(f"[bold {colour}]{escape(head)}[/]:{escape(rest)}", soft_wrap=True)
     if v == "safe":
         console.print("  " + (f"no sphere comes within the clearance of {_m(report['clearance'])} of the cell"
-                              if report.get("clearance") else "the gripper touches nothing")
+                              if report.get("clearance") else
+                              f"the {'arm' if report.get('robot') == 'arm' else 'gripper'} touches nothing")
                       + " along every branch of the motion", soft_wrap=True)
         console.print(f"  after {len(report['iterations'])} checks, {report['refinements']} voxel and "
                       f"{report.get('motion_refinements', 0)} motion refinements, {report['seconds']:.2f} s")

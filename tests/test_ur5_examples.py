@@ -1,0 +1,68 @@
+"""The UR5 cell examples (examples/ur5_cell): every backend gives the same verdict, run and contact.
+
+The collision and the safe cycle are checked at coarse Max resolutions so that every backend runs in seconds;
+the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it), explicit only.
+Expected values come from the geometry of the scene (the carried part crosses the middle tray's rim at the
+height of the pick; lifted to 0.98 m it clears every rim), not from a previous run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from conftest import need, require_backend
+from workflow import verify
+from voxcegar.core.result import Verdict
+
+HERE = Path(__file__).resolve().parents[1] / "examples" / "ur5_cell"
+BACKENDS = ["explicit", "bmc", "nusmv"]
+
+
+@pytest.fixture(autouse=True)
+def _arm_extra():
+    need("yourdfpy")
+    need("trimesh")
+
+
+def _run(name, backend, max_res):
+    require_backend(backend)
+    return verify(HERE / name, base=4, max_res=max_res, backend=backend, encoding="touched")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_collision_the_carried_part_hits_the_middle_tray_rim(backend):
+    out = _run("collision.toml", backend, 32)
+    assert out.verdict is Verdict.UNSAFE
+    c = out.contact
+    assert c.part == "part"                                 # the payload, not a link
+    # the middle tray spans x 0.603..0.903, y 0.553..0.853, its rims rise to 0.793 m
+    lo, hi = out.abstraction.grid.box_of(c.voxel)
+    assert 0.55 <= lo[0] <= 0.91 and 0.5 <= lo[1] <= 0.86 and hi[2] <= 0.85
+    assert out.counterexample.steps[-1]["segment"] == "to_place"
+
+
+def test_collision_every_backend_gives_the_same_run_and_contact():
+    runs = {}
+    for b in BACKENDS:
+        try:
+            runs[b] = _run("collision.toml", b, 32)
+        except pytest.skip.Exception:
+            continue
+    ref = runs["explicit"]
+    for b, out in runs.items():
+        assert out.counterexample.length == ref.counterexample.length, b
+        assert out.contact.voxel == ref.contact.voxel, b
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_safe_cycle_is_proved(backend):
+    out = _run("safe.toml", backend, 64)
+    assert out.verdict is Verdict.SAFE, out.reason
+    assert out.proof
+
+
+@pytest.mark.slow
+def test_near_miss_at_max_256_is_never_a_collision():
+    out = verify(HERE / "near_miss.toml", base=4, max_res=256, backend="explicit", encoding="touched")
+    assert out.verdict is not Verdict.UNSAFE
