@@ -82,21 +82,8 @@ def split(shape, lo: np.ndarray, hi: np.ndarray) -> list[tuple[np.ndarray, np.nd
     [] when the cell is not to be split (a sphere shape, or already below MIN_RADIUS)."""
     if shape.kind == "sphere" or cell_sphere(shape, lo, hi)[1] < MIN_RADIUS:
         return []
-    best: tuple[float, list[tuple[np.ndarray, np.ndarray]]] | None = None
-    edge = hi - lo
-    for ax in range(3):
-        if edge[ax] < 0.5 * edge.max():
-            continue  # no thin slicing: a slab thinner than half the cell's width no longer shrinks its sphere
-        mid = 0.5 * (lo[ax] + hi[ax])
-        a_hi, b_lo = hi.copy(), lo.copy()
-        a_hi[ax], b_lo[ax] = mid, mid
-        kids = [(lo.copy(), a_hi), (b_lo, hi.copy())]
-        worst = max(cell_sphere(shape, *k)[1] for k in kids)
-        if best is None or worst < best[0] - 1e-15:
-            best = (worst, kids)
-    assert best is not None
-    kids = best[1]
-    if best[0] >= cell_sphere(shape, lo, hi)[1]:
+    kids = _halves(shape, lo, hi)
+    if max(cell_sphere(shape, *k)[1] for k in kids) >= cell_sphere(shape, lo, hi)[1]:
         # a whole-cross-section cylinder slab: its halves' spheres are no smaller; its quarters' are
         kids = [q for k in kids for q in _halves(shape, *k, skip_thin=False)]
     return [k for k in kids if meets(shape, *k)]
