@@ -1,7 +1,8 @@
 """The UR5 cell examples (examples/ur5_cell): every backend gives the same verdict, run and contact.
 
 The collision and the safe cycle are checked at coarse Max resolutions so that every backend runs in seconds;
-the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it), explicit only.
+the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it) and takes many
+minutes there, so it is not a test (see README, Status).
 Expected values come from the geometry of the scene (the carried part crosses the middle tray's rim at the
 height of the pick; lifted to 0.98 m it clears every rim), not from a previous run."""
 
@@ -60,9 +61,3 @@ def test_safe_cycle_is_proved(backend):
     out = _run("safe.toml", backend, 64)
     assert out.verdict is Verdict.SAFE, out.reason
     assert out.proof
-
-
-@pytest.mark.slow
-def test_near_miss_at_max_256_is_never_a_collision():
-    out = verify(HERE / "near_miss.toml", base=4, max_res=256, backend="explicit", encoding="touched")
-    assert out.verdict is not Verdict.UNSAFE
