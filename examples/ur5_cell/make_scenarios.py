@@ -117,6 +117,7 @@ next = {{ to_pick = ["to_place"], to_place = ["back_home"], back_home = ["to_pic
 [verify]
 base = 4
 max = 256
+refine = "all-at-pose"   # every SOLID leaf the arm touches at the pose: far fewer checks than single
 """
     (HERE / name).write_text(text)
     print(f"{name}: written")
