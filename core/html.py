@@ -249,11 +249,14 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
                                     showlegend=True, hoverinfo="skip"))
             static += 1
         real = getattr(outcome, "contact", None)
-        if real is not None and real.config is not None:  # an arm: its cover at the contact configuration
-            at_contact = problem.body.centres(np.asarray(real.config)[None])[:, 0, :]
+        drawn = radii
+        if real is not None and real.config is not None:  # an arm: its cover (as refined) at the contact
+            body = getattr(outcome, "body", None) or problem.body
+            at_contact = body.centres(np.asarray(real.config)[None])[:, 0, :]
+            drawn = list(body.radii)
         else:
             at_contact = at[None] - offsets[k["sphere"] if k else 0] + offsets
-        for s_i, (cen, r) in enumerate(zip(at_contact, radii, strict=True)):
+        for s_i, (cen, r) in enumerate(zip(at_contact, drawn, strict=True)):
             v, tri = _sphere_mesh(cen, r)
             fig.add_trace(_mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
                                     color="#ff7f0e", opacity=0.35,

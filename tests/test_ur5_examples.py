@@ -8,11 +8,12 @@ height of the pick; lifted to 0.98 m it clears every rim), not from a previous r
 
 from __future__ import annotations
 
+import html
 from pathlib import Path
 
 import pytest
 
-from conftest import need, require_backend
+from conftest import cli, need, require_backend
 from workflow import verify
 from voxcegar.core.result import Verdict
 
@@ -61,3 +62,12 @@ def test_safe_cycle_is_proved(backend):
     out = _run("safe.toml", backend, 64)
     assert out.verdict is Verdict.SAFE, out.reason
     assert out.proof
+
+
+def test_the_html_report_draws_the_arm_at_its_contact(tmp_path):
+    """The report of an arm's collision is written (its cover as refined, at the contact) and names the part."""
+    page = tmp_path / "r.html"
+    r = cli("verify", HERE / "collision.toml", "--max", 32, "--report", page, "--quiet")
+    assert r.returncode == 1, r.stderr
+    text = html.unescape(page.read_text())
+    assert "arm's spheres at the contact" in text and "link 'part'" in text
