@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -86,7 +87,7 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
         if shortest:
             steps = {len(run) - 1}
         else:
-            near = set(_touching_solid(stencil, g.occupancy, run))
+            near = set(touching_solid(stencil, g.occupancy, run))
             steps = {k for k, p in enumerate(run) if p in near or (k > 0 and run[k - 1] in near)}
         return body.first_contact(graph.configs[run], stencil.clearance, g.occupancy, g.translate, g.voxel_size,
                                   steps, [graph.segment_names[int(graph.segment_of[q])] for q in run])
@@ -111,9 +112,9 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     return cex
 
 
-def _touching_solid(stencil: Stencil, occ: np.ndarray, poses: list[int]) -> list[int]:
+def touching_solid(stencil: Stencil, occ: np.ndarray, poses: Iterable[int]) -> list[int]:
     """The poses among ``poses`` whose inflated spheres touch a SOLID voxel of the Max grid ``occ``."""
-    uniq = np.unique(np.asarray(poses, dtype=np.int64))
+    uniq = np.unique(np.fromiter(poses, dtype=np.int64))
     out = []
     chunk = stencil.chunk_poses()
     for a in range(0, len(uniq), chunk):

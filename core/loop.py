@@ -538,12 +538,8 @@ def _half_bound(body: Body, ca: np.ndarray, cb: np.ndarray) -> float:
 
 def _poses_touching_solid(stencil: Stencil, occ: np.ndarray) -> np.ndarray:
     """Poses whose (inflated) spheres touch a SOLID voxel of the Max grid ``occ``."""
-    out = []
-    chunk = stencil.chunk_poses()
-    for start in range(0, stencil.n_poses, chunk):
-        p, v = stencil.touched_many(np.arange(start, min(start + chunk, stencil.n_poses)))
-        out.append(np.unique(p[occ[v[:, 0], v[:, 1], v[:, 2]]]))
-    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+    from .counterexample import touching_solid
+    return np.asarray(touching_solid(stencil, occ, range(stencil.n_poses)), dtype=np.int64)
 
 
 def _adaptive_cuts(body: Body, stencil: Stencil, g: VoxelGrid, ca: np.ndarray, cb: np.ndarray, gap: float,
