@@ -1,0 +1,106 @@
+"""One `voxcegar verify` run in its own process (for bench_scale and bench_arm): wall time, peak RSS, JSON report.
+
+Peak memory comes from /usr/bin/time (its child's ru_maxrss: the CLI and any checker it ran, e.g. NuSMV), so
+it is this run's own and not the bench's; a run past its limit is killed with its process group."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+VOXCEGAR = str(Path(sys.executable).with_name("voxcegar"))
+TIME = "/usr/bin/time"
+#: seconds past the CLI's own --timeout before the bench kills the run (loading is inside --timeout too)
+GRACE = 60.0
+
+
+def verify(scenario: Path, *, backend: str, base: int, max_res: int, timeout: float, refine: str = "single",
+           extra: list[str] | None = None, prefix: list[str] | None = None) -> dict[str, Any]:
+    """Run the CLI once; returns {verdict, wall_s, peak_mb, report (the JSON report or None), note}.
+
+    ``prefix`` replaces the plain `voxcegar` command (e.g. a cProfile wrapper). verdict "timeout" when the
+    CLI's own limit or the bench's kill ended it."""
+    with tempfile.TemporaryDirectory(prefix="voxcegar-bench-") as d:
+        report, tfile = Path(d) / "report.json", Path(d) / "time.txt"
+        cmd = [TIME, "-f", "%M %e", "-o", str(tfile), *(prefix or [VOXCEGAR]), "verify", str(scenario),
+               "--backend", backend, "--base", str(base), "--max", str(max_res), "--refine", refine,
+               "--timeout", str(timeout), "--json", str(report), "--quiet", *(extra or [])]
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                             text=True, start_new_session=True)
+        try:
+            out, err = p.communicate(timeout=timeout + GRACE)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+            return {"verdict": "timeout", "wall_s": round(timeout + GRACE, 1), "peak_mb": "", "report": None,
+                    "note": f"killed after {timeout + GRACE:.0f} s"}
+        peak_mb: float | str = ""
+        wall: float | str = ""
+        if tfile.exists():
+            last = tfile.read_text().split("\n")
+            nums = [ln for ln in last if ln and ln[0].isdigit()]
+            if nums:
+                kb, sec = nums[-1].split()
+                peak_mb, wall = round(int(kb) / 1024, 1), round(float(sec), 2)
+        rep = json.loads(report.read_text()) if report.exists() else None
+        if p.returncode not in (0, 1, 2) or rep is None:
+            lines = (err or out).strip().splitlines()
+            return {"verdict": "error", "wall_s": wall, "peak_mb": peak_mb, "report": rep,
+                    "note": f"exit {p.returncode}: {lines[-1] if lines else ''}"[:200]}
+        verdict = rep["verdict"]
+        reason = rep.get("reason") or ""
+        if verdict == "unknown" and "timeout" in reason:
+            verdict = "timeout"
+        return {"verdict": verdict, "wall_s": wall, "peak_mb": peak_mb, "report": rep, "note": reason[:200]}
+
+
+def summary(rep: dict[str, Any] | None) -> dict[str, Any]:
+    """The columns a bench row takes from a JSON report."""
+    if rep is None:
+        return {}
+    cex = rep.get("counterexample") or {}
+    contact = cex.get("contact") or {}
+    return {"checks": len(rep.get("iterations", [])), "refinements": rep.get("refinements", ""),
+            "motion_ref": rep.get("motion_refinements", ""), "poses": rep.get("poses", ""),
+            "length": cex.get("length", ""), "contact_pose": contact.get("from_pose", ""),
+            "loop_s": round(rep["seconds"], 2) if "seconds" in rep else "",
+            "total_s": round(rep["seconds_total"], 2) if "seconds_total" in rep else "",
+            "model_size_max": max((it.get("model_size", 0) for it in rep.get("iterations", [])), default="")}
+
+
+def signature(rep: dict[str, Any] | None) -> tuple | None:
+    """What two runs must agree on: verdict, the counterexample's pose sequence, its contact and voxel."""
+    if rep is None or rep["verdict"] == "unknown":
+        return None
+    cex = rep.get("counterexample")
+    if cex is None:
+        return (rep["verdict"],)
+    c = cex.get("contact") or {}
+    contact = tuple(c.get(k) if not isinstance(c.get(k), list) else tuple(c[k])
+                    for k in ("segment", "from_pose", "to_pose", "fraction", "position", "sphere", "link"))
+    voxel = tuple((cex.get("voxel") or {}).get("index") or ())
+    return (rep["verdict"], tuple(s["pose"] for s in cex.get("steps", [])), contact, voxel)
+
+
+def agree(a: dict[str, Any] | None, b: dict[str, Any] | None) -> str:
+    """'yes', 'no: what differs', or 'n/a' when either run has no verdict to compare."""
+    sa, sb = signature(a), signature(b)
+    if sa is None or sb is None:
+        return "n/a"
+    if sa == sb:
+        return "yes"
+    what = ["verdict", "poses", "contact", "voxel"]
+    return "no: " + ",".join(w for w, x, y in zip(what, sa, sb, strict=False) if x != y)
+
+
+def dump(rep: dict[str, Any] | None, path: Path) -> None:
+    """Keep a run's JSON report (outside the repository) for a later look."""
+    if rep is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(rep))
