@@ -1,0 +1,100 @@
+"""Issue 10's arm bench: the UR5 of examples/ur5_cell with about 40 spheres on a ~2,000-pose cycle at Max 256.
+
+    python bench/bench_arm.py [--scenarios safe,collision] [--backends explicit,nusmv,bmc] [--max 256]
+                              [--cover-radius 0.065] [--step 0.0038] [--refine all-at-pose] [--timeout 600]
+
+The example's scenarios (the paper's pick-and-place cycle in joint space, cell.binvox at 256^3) with two
+changes, written to --cache: `cover_radius` 0.065 m instead of the default 0.08 (41 cover spheres on the
+URDF's own shapes instead of 26; a cuRobo YAML would replace the exact shapes by its spheres, so the cover
+is kept) and `motion.step` 0.0038 m instead of 0.01 (the cycle is sampled at about 2,000 poses: 2,071 safe,
+1,925 collision). Each run is `voxcegar verify` in its own process, base 4, end to end (peak RSS from
+/usr/bin/time); `agree` compares a backend with the explicit run of the same scenario. Writes
+bench/results/arm.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import re
+import subprocess
+from pathlib import Path
+
+from _common import line, table  # bench/ is on sys.path when run as a script
+from _cli_run import agree, dump, summary, verify
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "ur5_cell"
+RESULTS = ROOT / "bench" / "results"
+
+COLS = ["scenario", "backend", "max", "spheres", "poses", "verdict", "length", "contact_pose", "link", "checks",
+        "refinements", "cover_ref", "motion_ref", "loop_s", "total_s", "wall_s", "peak_mb", "agree", "note"]
+
+
+def scenario_file(name: str, cover_radius: float, step: float, cache: Path) -> Path:
+    """The example's ``name``.toml with absolute paths, the finer cover and the finer step, in ``cache``."""
+    text = (EXAMPLE / f"{name}.toml").read_text()
+    text, k1 = re.subn(r'(?m)^binvox = "(.*)"$', lambda m: f'binvox = "{(EXAMPLE / m.group(1)).resolve()}"', text)
+    text, k2 = re.subn(r'(?m)^urdf = "(.*)"$',
+                       lambda m: f'urdf = "{(EXAMPLE / m.group(1)).resolve()}"\ncover_radius = {cover_radius}', text)
+    text, k3 = re.subn(r"(?m)^step = .*$", f"step = {step}", text)
+    assert (k1, k2, k3) == (1, 1, 1), "the example's scenario has one binvox, urdf and step line"
+    cache.mkdir(parents=True, exist_ok=True)
+    out = cache / f"ur5_{name}_r{cover_radius:g}_s{step:g}.toml"
+    out.write_text(text)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenarios", default="safe,collision", help="of examples/ur5_cell (near_miss: many minutes)")
+    ap.add_argument("--backends", default="explicit,nusmv,bmc")
+    ap.add_argument("--max", type=int, default=256)
+    ap.add_argument("--cover-radius", type=float, default=0.065)
+    ap.add_argument("--step", type=float, default=0.0038)
+    ap.add_argument("--refine", default="all-at-pose", help="the example's strategy")
+    ap.add_argument("--timeout", type=float, default=600.0, help="per run, seconds")
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "voxcegar" / "bench")
+    ap.add_argument("--out", type=Path, default=RESULTS / "arm.csv")
+    args = ap.parse_args()
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True).stdout.strip()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+          f"voxcegar at {head}; timeout {args.timeout:g} s per run", flush=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with open(args.out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLS + ["cover_radius", "step", "refine", "commit"], extrasaction="ignore")
+        w.writeheader()
+        for scen in args.scenarios.split(","):
+            toml = scenario_file(scen, args.cover_radius, args.step, args.cache)
+            reference = None
+            for backend in args.backends.split(","):
+                r = verify(toml, backend=backend, base=4, max_res=args.max, timeout=args.timeout, refine=args.refine)
+                rep = r["report"]
+                dump(rep, args.cache / "reports" / f"ur5_{scen}_{args.max}_{backend}.json")
+                contact = ((rep or {}).get("counterexample") or {}).get("contact") or {}
+                row = {"scenario": scen, "backend": backend, "max": args.max, "verdict": r["verdict"],
+                       "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
+                       "spheres": (rep or {}).get("spheres", ""), "link": contact.get("link", ""),
+                       "cover_ref": sum(len([m for m in it.get("motion", []) if m.get("kind") == "cover"])
+                                        for it in (rep or {}).get("iterations", [])) if rep else "",
+                       "cover_radius": args.cover_radius, "step": args.step, "refine": args.refine, "commit": head,
+                       **summary(rep)}
+                if backend == "explicit":
+                    reference = rep
+                else:
+                    row["agree"] = agree(rep, reference)
+                rows.append(row)
+                w.writerow(row)
+                fh.flush()
+                print(line(row, COLS, COLS), flush=True)
+    print(f"\nCSV: {args.out}")
+    print(table(rows, f"UR5, cover_radius {args.cover_radius:g} m, step {args.step:g} m, Max {args.max}, base 4, "
+                f"refine {args.refine}, end to end through the CLI ({head})", COLS))
+
+
+if __name__ == "__main__":
+    main()
