@@ -51,6 +51,7 @@ class Abstraction:
             self.pyramid[r] = or_pool(self.pyramid[2 * r], 2)
         self.refined: dict[int, np.ndarray] = {r: np.zeros((r,) * 3, dtype=bool) for r in self.levels[:-1]}
         self.refinements = 0
+        self.log: list[Leaf] = []  # the leaves split, in order (what caches of the leaves follow)
 
     # ------------------------------------------------------------ queries
 
@@ -166,6 +167,7 @@ class Abstraction:
             raise ValueError(f"{leaf} is not a leaf of the current abstraction")
         self.refined[leaf.res][leaf.index] = True
         self.refinements += 1
+        self.log.append(leaf)
         return self.children(leaf)
 
     def solid_to_max(self, leaf: Leaf) -> bool:

@@ -177,7 +177,8 @@ def _verify(args: argparse.Namespace) -> int:
     try:
         problem = problem_from(scenario, cfg["max"], source=str(args.scenario),
                                max_source="command line" if args.max is not None else None, base=base,
-                               base_source="command line" if args.base is not None else None, deadline=deadline)
+                               base_source="command line" if args.base is not None else None, deadline=deadline,
+                               envelope=getattr(encoding, "layout", "probe") != "rows")
     except PrepareTimeout as exc:  # no verdict without a check: UNKNOWN, with the limit the user gave
         from .report import unknown_report
         report = unknown_report(name=scenario.name, scenario=str(args.scenario),

@@ -22,6 +22,7 @@ from .geometry import Stencil
 from .hookspecs import hookimpl
 from .model import (FALSE, Case, Const, Expr, IntType, Lookup, Model, Not, Var, conj, disj)
 from .motion import PoseGraph
+from .touched import TouchedRows
 
 VX, VY, VZ = Var("vx"), Var("vy"), Var("vz")
 
@@ -135,74 +136,19 @@ class TouchedEncoding(Encoding):
     The model has no probe offsets: its inputs are the sphere and an index into that row's list, so its size
     grows with the SOLID leaves near the motion, not with the sphere's size in voxels ((2R+1)^3 probes). A list
     entry names a Max voxel of the leaf the sphere touches (the one nearest its centre), which is what the
-    counterexample reports. The lists are recomputed from the abstraction in each iteration."""
+    counterexample reports. The lists are kept between checks and updated where a refinement changed them
+    (:mod:`.touched`)."""
 
     name = "touched"
     description = "per sphere and pose, the SOLID leaves it touches, as lists (size independent of the radius)"
     layout: ClassVar[str] = "rows"
 
+    def __init__(self) -> None:
+        self._rows = TouchedRows()
+
     def rows(self, stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(first (S*P,), count (S*P,), voxel (E, 3)) of the rows' lists, rows by sphere * P + pose."""
-        return touched_rows(stencil, abstraction)
-
-
-def solid_leaf_boxes(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
-    """(lo (L, 3), size (L,)) in Max-voxel units of every SOLID leaf."""
-    los, sizes = [], []
-    for r, idx in abstraction.leaves_by_level():
-        vals = abstraction.pyramid[r][idx[:, 0], idx[:, 1], idx[:, 2]]
-        s = abstraction.max_res // r
-        los.append(idx[vals] * s)
-        sizes.append(np.full(int(vals.sum()), s))
-    if not los:
-        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return np.concatenate(los).astype(np.int64), np.concatenate(sizes).astype(np.int64)
-
-
-def touched_rows(stencil: Stencil, abstraction: Abstraction,
-                 budget: int = 1 << 21) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For every row (sphere, pose): the SOLID leaves its inflated sphere touches, as a list of Max voxels.
-
-    Returns (first (S*P,), count (S*P,), voxel (E, 3) int) with the row r's entries at first[r]..+count[r]."""
-    from .geometry import exact_limit
-    S, P = stencil.n_spheres, stencil.n_poses
-    c = stencil.centre.reshape(-1, 3)                                     # (S*P, 3) voxel units
-    lim = exact_limit(stencil.rho.reshape(-1))                            # -1: an absent sphere
-    lo, size = solid_leaf_boxes(abstraction)
-    reach = np.sqrt(np.maximum(lim, 0.0))
-    # only leaves some sphere may reach
-    near = np.all((lo <= (c + reach[:, None]).max(axis=0)) & (lo + size[:, None] >= (c - reach[:, None]).min(axis=0)),
-                  axis=1)
-    lo, size = lo[near], size[near]
-    hi = lo + size[:, None]
-    rows_hit, leaf_hit = [], []
-    # rows go sphere by sphere along the motion, so a run of them is close together: each run is tested
-    # only against the leaves its bounding box meets
-    a = 0
-    while a < S * P:
-        n = 512
-        cc, ll, rr = c[a:a + n], lim[a:a + n], reach[a:a + n]
-        box_lo, box_hi = (cc - rr[:, None]).min(axis=0), (cc + rr[:, None]).max(axis=0)
-        cand = np.flatnonzero(np.all((lo <= box_hi) & (hi >= box_lo), axis=1))
-        if len(cand) * len(cc) > budget and n > 1:
-            n = max(1, budget // max(1, len(cand)))
-            cc, ll = cc[:n], ll[:n]
-        if len(cand):
-            clo, chi = lo[cand], hi[cand]
-            gap = np.maximum(0.0, np.maximum(clo[None] - cc[:, None], cc[:, None] - chi[None]))  # (n, L, 3)
-            ok = np.einsum("nlk,nlk->nl", gap, gap) <= ll[:, None]
-            r, l_ = np.nonzero(ok)
-            rows_hit.append(r + a)
-            leaf_hit.append(cand[l_])
-        a += len(cc)
-    r = np.concatenate(rows_hit) if rows_hit else np.zeros(0, dtype=np.int64)
-    l_ = np.concatenate(leaf_hit) if leaf_hit else np.zeros(0, dtype=np.int64)
-    count = np.bincount(r, minlength=S * P).astype(np.int64)
-    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
-    # the leaf's voxel nearest the centre holds the leaf's point nearest it, so the sphere touches that voxel
-    near_pt = np.clip(c[r], lo[l_], hi[l_])
-    vox = np.clip(np.floor(near_pt).astype(np.int64), lo[l_], hi[l_] - 1)  # r is sorted: entries by row
-    return first, count, vox
+        return self._rows.rows(stencil, abstraction)
 
 
 @hookimpl

@@ -88,6 +88,8 @@ class Stencil:
     translate: np.ndarray
     q: int = SUBCELLS
     exact: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    #: the pose ids each add_poses / set_inflation touched, in order (what a cache of rows must look at again)
+    edits: list[np.ndarray] = field(default_factory=list)
 
     @classmethod
     def build(cls, positions: np.ndarray, translate: np.ndarray, voxel_size: float, max_res: int,
@@ -164,6 +166,7 @@ class Stencil:
         self.subcell = np.concatenate([self.subcell, sub], axis=1)
         self.rho = np.concatenate([self.rho, rho], axis=1)
         self.threshold = np.concatenate([self.threshold, _rho_threshold(rho, self.q)], axis=1)
+        self.edits.append(np.arange(self.n_poses - cen.shape[1], self.n_poses))
 
     def set_inflation(self, poses: np.ndarray, inflation: np.ndarray) -> None:
         """New inflation, (n,) or (S, n) metres, for existing poses; it may only shrink (the reach stays)."""
@@ -173,6 +176,7 @@ class Stencil:
         rho = np.where(self.rho[:, poses] < 0, -1.0, rho)  # an absent sphere stays absent
         self.rho[:, poses] = rho
         self.threshold[:, poses] = _rho_threshold(rho, self.q)
+        self.edits.append(poses.copy())
         for s in range(self.n_spheres):
             for p in poses.tolist():
                 if (s, p) in self.exact:
@@ -199,7 +203,8 @@ class Stencil:
         import dataclasses
         return dataclasses.replace(self, centre=self.centre.copy(), centre_voxel=self.centre_voxel.copy(),
                                    subcell=self.subcell.copy(), threshold=self.threshold.copy(),
-                                   rho=self.rho.copy(), exact=dict(self.exact))
+                                   rho=self.rho.copy(), exact=dict(self.exact),
+                                   edits=list(self.edits))
 
     # ------------------------------------------------------------ queries
 

@@ -79,10 +79,12 @@ class Problem:
         return self.stencil.clearance
 
 
-def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) -> Problem:
+def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None, *,
+            envelope: bool = True) -> Problem:
     """Sample the motion and build the probe geometry against the Max grid ``grid``.
 
-    ``deadline`` (time.perf_counter seconds): :class:`PrepareTimeout` when it passes."""
+    ``deadline`` (time.perf_counter seconds): :class:`PrepareTimeout` when it passes. ``envelope=False``: leave
+    the swept envelope to be computed when first asked for (the ``touched`` encoding never asks)."""
     body = body_of(scenario)
     graph = build_pose_graph([(s.name, s.waypoints) for s in scenario.segments], scenario.start,
                              scenario.next, scenario.step, **body_sampling(body, scenario.step))
@@ -103,10 +105,10 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) 
         seg = graph.segment_names[int(graph.segment_of[first])]
         warnings.append(f"{int(out.sum())} poses reach outside the grid with their spheres inflated for the motion "
                         f"(first: pose {first} of segment {seg!r}); space outside the grid counts as free")
-    envelope = None
-    if isinstance(body, SphereBody):
+    swept = None
+    if isinstance(body, SphereBody) and envelope:
         try:
-            envelope = stencil.envelope(occupancy=grid.occupancy, deadline=deadline)
+            swept = stencil.envelope(occupancy=grid.occupancy, deadline=deadline)
         except TimeoutError:
             raise PrepareTimeout("preparing the probe geometry") from None
     notes = [body_note(body, graph, inflation)]
@@ -115,7 +117,7 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None) 
     if stencil.exact:
         notes.append(f"{len(stencil.exact)} pose row(s) use the exact sphere test where the sub-voxel one was loose "
                      f"against a SOLID voxel")
-    return Problem(scenario.name, grid, graph, stencil, envelope, body, notes, warnings)
+    return Problem(scenario.name, grid, graph, stencil, swept, body, notes, warnings)
 
 
 def body_of(scenario: Scenario) -> Body:
@@ -146,13 +148,14 @@ def body_note(body: Body, graph: PoseGraph, inflation: np.ndarray) -> str:
 
 def problem_from(scenario: Scenario, max_res: int | None, *, source: str, max_source: str | None = None,
                  base: int | None = None, base_source: str | None = None,
-                 deadline: float | None = None) -> Problem:
+                 deadline: float | None = None, envelope: bool = True) -> Problem:
     """A validated scenario -> its Max grid (``max_res``; None = the grid's own) -> the prepared problem.
 
     The one way there, for the CLI, sweeps, benchmarks and tests. ``source`` names the scenario file in
     messages (``max_source``/``base_source``: where verify.max / verify.base came from, e.g. "command line");
     ``base`` is checked against the Max grid before anything large is built. Bad input is an InputError
-    naming the file; :class:`PrepareTimeout` (with the notes so far) when ``deadline`` passes."""
+    naming the file; :class:`PrepareTimeout` (with the notes so far) when ``deadline`` passes. ``envelope``: as
+    for :func:`prepare`."""
     from .environment import load_grid, max_grid, split_warnings
     from .errors import InputError
     from .geometry import StencilError
@@ -164,7 +167,7 @@ def problem_from(scenario: Scenario, max_res: int | None, *, source: str, max_so
     if base is not None and base > grid.resolution:
         raise InputError(f"{base_source or source}: verify.base = {base}: above Max-resolution {grid.resolution}")
     try:
-        problem = prepare(scenario, grid, deadline=deadline)
+        problem = prepare(scenario, grid, deadline=deadline, envelope=envelope)
     except MotionError as exc:
         raise InputError(f"{source}: {exc}") from None
     except StencilError as exc:

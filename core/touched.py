@@ -1,0 +1,220 @@
+"""Per row (sphere, pose) of a stencil, the SOLID leaves of an abstraction its inflated sphere touches.
+
+This is the data of the ``touched`` encoding. A refinement splits a few leaves and a motion refinement edits a
+few rows, so :class:`TouchedRows` keeps the lists between checks and updates only what changed: a child of a
+leaf lies inside it, so only the rows that touched the split leaf can touch its children, and only those rows
+are tested against them; rows the stencil edited are tested again against the current leaves. The result is
+the same, entry for entry, as computing the lists from scratch (:func:`touched_rows`; tested).
+
+A row touches a leaf when the squared distance from the sphere centre to the leaf's box (Max-voxel units) is at
+most ``geometry.exact_limit`` of the row's inflated radius: the exact sphere-box test plus its slack.
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any
+
+import numpy as np
+
+from .abstraction import Abstraction, Leaf
+from .geometry import Stencil, exact_limit
+
+#: (rows x candidate leaves) tested in one vectorised pass: bounds the temporaries (3 floats each)
+PAIR_BUDGET = 1 << 21
+
+
+def solid_leaves_in(abstraction: Abstraction, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The SOLID leaves meeting the Max-voxel box [lo, hi) (3,) ints: (corner (L, 3) int, side (L,) int), in Max
+    voxels. Reads only the part of each level's bitmaps inside the box, so its cost follows the box."""
+    a, m = abstraction, abstraction.max_res
+    lo = np.clip(np.asarray(lo, dtype=np.int64), 0, m)
+    hi = np.clip(np.asarray(hi, dtype=np.int64), 0, m)
+    los, sizes = [], []
+    if np.any(hi <= lo):
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    for r in a.levels:
+        s = m // r
+        i0, i1 = lo // s, -(-hi // s)  # the level's cells meeting the box
+        sl = tuple(slice(int(x), int(y)) for x, y in zip(i0, i1, strict=True))
+        mask = a.pyramid[r][sl].copy()
+        if r != a.base_res:  # a leaf at r has a split parent ...
+            p0, p1 = i0 // 2, -(-i1 // 2)
+            parent = a.refined[r // 2][tuple(slice(int(x), int(y)) for x, y in zip(p0, p1, strict=True))]
+            up = parent.repeat(2, 0).repeat(2, 1).repeat(2, 2)
+            off = i0 - 2 * p0
+            mask &= up[off[0]:off[0] + mask.shape[0], off[1]:off[1] + mask.shape[1], off[2]:off[2] + mask.shape[2]]
+        if r != m:  # ... and is not split itself
+            mask &= ~a.refined[r][sl]
+        idx = np.argwhere(mask)
+        if len(idx):
+            los.append((idx + i0) * s)
+            sizes.append(np.full(len(idx), s, dtype=np.int64))
+    if not los:
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(los).astype(np.int64), np.concatenate(sizes)
+
+
+def touching_pairs(centre: np.ndarray, lim: np.ndarray, leaf_lo: np.ndarray,
+                   leaf_size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which rows touch which leaves: centre (n, 3) float voxel units, lim (n,) squared reach (voxel units^2,
+    negative: touches nothing), leaves (L, 3) corners and (L,) sides -> (row (k,), leaf (k,)) indices.
+
+    Rows come in motion order, so a run of them is close together: each run is tested only against the leaves
+    its bounding box meets."""
+    rows_hit, leaf_hit = [], []
+    if not len(leaf_lo) or not len(centre):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    reach = np.sqrt(np.maximum(lim, 0.0))
+    leaf_hi = leaf_lo + leaf_size[:, None]
+    a = 0
+    while a < len(centre):
+        n = 512
+        cc, ll, rr = centre[a:a + n], lim[a:a + n], reach[a:a + n]
+        box_lo, box_hi = (cc - rr[:, None]).min(axis=0), (cc + rr[:, None]).max(axis=0)
+        cand = np.flatnonzero(np.all((leaf_lo <= box_hi) & (leaf_hi >= box_lo), axis=1))
+        if len(cand) * len(cc) > PAIR_BUDGET and len(cc) > 1:
+            n = max(1, PAIR_BUDGET // max(1, len(cand)))
+            cc, ll = cc[:n], ll[:n]
+        if len(cand):
+            clo, chi = leaf_lo[cand], leaf_hi[cand]
+            gap = np.maximum(0.0, np.maximum(clo[None] - cc[:, None], cc[:, None] - chi[None]))  # (n, L, 3)
+            ok = np.einsum("nlk,nlk->nl", gap, gap) <= ll[:, None]
+            r, l_ = np.nonzero(ok)
+            rows_hit.append(r + a)
+            leaf_hit.append(cand[l_])
+        a += len(cc)
+    if not rows_hit:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(rows_hit).astype(np.int64), np.concatenate(leaf_hit).astype(np.int64)
+
+
+def _reach_box(centre: np.ndarray, lim: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Max-voxel box [lo, hi) holding every voxel the rows may touch."""
+    reach = np.sqrt(np.maximum(lim, 0.0))[:, None]
+    return (np.floor((centre - reach).min(axis=0)).astype(np.int64) - 1,
+            np.ceil((centre + reach).max(axis=0)).astype(np.int64) + 2)
+
+
+class TouchedRows:
+    """The touched lists of one stencil against one abstraction, kept up to date between calls of :meth:`rows`.
+
+    Another stencil or abstraction object (the loop copies them per run) starts from scratch; the objects are
+    held weakly, so a finished run's grid is not kept alive by the cache."""
+
+    def __init__(self) -> None:
+        self._stencil: Any = None
+        self._abstraction: Any = None
+
+    def rows(self, stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(first (S*P,), count (S*P,), voxel (E, 3) int): row r = sphere * P + pose lists its entries at
+        first[r] .. first[r] + count[r] - 1, coarsest leaf first, then by corner; each entry is the leaf's Max
+        voxel nearest the sphere centre (the sphere touches it)."""
+        same = (self._stencil is not None and self._stencil() is stencil
+                and self._abstraction is not None and self._abstraction() is abstraction)
+        if not same:
+            self._fresh(stencil, abstraction)
+        else:
+            self._follow_refinements(abstraction)
+            self._follow_edits(stencil, abstraction)
+        return _assemble(stencil, self._sph, self._pose, self._lo, self._size)
+
+    # ------------------------------------------------------------ from scratch
+
+    def _fresh(self, stencil: Stencil, abstraction: Abstraction) -> None:
+        self._stencil, self._abstraction = weakref.ref(stencil), weakref.ref(abstraction)
+        self._edits, self._log = len(stencil.edits), len(abstraction.log)
+        c, lim = _rows_of(stencil)
+        self._box = _reach_box(c, lim)
+        self._leaf_lo, self._leaf_size = solid_leaves_in(abstraction, *self._box)
+        r, l_ = touching_pairs(c, lim, self._leaf_lo, self._leaf_size)
+        P = stencil.n_poses
+        self._sph, self._pose = r // P, r % P
+        self._lo, self._size = self._leaf_lo[l_], self._leaf_size[l_]
+
+    # ------------------------------------------------------------ updates
+
+    def _follow_refinements(self, a: Abstraction) -> None:
+        """Replace each leaf split since the last call by its SOLID children, in the rows that touched it."""
+        m = a.max_res
+        st = self._stencil()
+        for leaf in a.log[self._log:]:
+            s = m // leaf.res
+            corner = np.asarray(leaf.index, dtype=np.int64) * s
+            in_set = (self._leaf_size == s) & np.all(self._leaf_lo == corner, axis=1)
+            if not in_set.any():  # a FREE leaf, or one outside every row's reach: nothing touched it
+                continue
+            self._leaf_lo, self._leaf_size = self._leaf_lo[~in_set], self._leaf_size[~in_set]
+            kids = [k for k in a.children(leaf) if a.value(k)]
+            k_lo = np.array([k.index for k in kids], dtype=np.int64).reshape(-1, 3) * (s // 2)
+            k_size = np.full(len(kids), s // 2, dtype=np.int64)
+            self._leaf_lo = np.concatenate([self._leaf_lo, k_lo])
+            self._leaf_size = np.concatenate([self._leaf_size, k_size])
+            hit = (self._size == s) & np.all(self._lo == corner, axis=1)
+            if not hit.any():
+                continue
+            sph, pose = self._sph[hit], self._pose[hit]
+            self._drop(hit)
+            c, lim = st.centre[sph, pose], exact_limit(st.rho[sph, pose])
+            r, l_ = touching_pairs(c, lim, k_lo, k_size)
+            self._add(sph[r], pose[r], k_lo[l_], k_size[l_])
+        self._log = len(a.log)
+
+    def _follow_edits(self, stencil: Stencil, a: Abstraction) -> None:
+        """Test the rows of the poses the stencil added or changed since the last call again."""
+        if len(stencil.edits) == self._edits:
+            return
+        poses = np.unique(np.concatenate(stencil.edits[self._edits:]))
+        self._edits = len(stencil.edits)
+        S = stencil.n_spheres
+        sph = np.repeat(np.arange(S), len(poses))
+        pose = np.tile(poses, S)
+        c, lim = stencil.centre[sph, pose], exact_limit(stencil.rho[sph, pose])
+        lo, hi = _reach_box(c, lim)
+        if np.any(lo < self._box[0]) or np.any(hi > self._box[1]):  # beyond the leaves kept: start again
+            self._fresh(stencil, a)
+            return
+        self._drop(np.isin(self._pose, poses))
+        r, l_ = touching_pairs(c, lim, self._leaf_lo, self._leaf_size)
+        self._add(sph[r], pose[r], self._leaf_lo[l_], self._leaf_size[l_])
+
+    def _drop(self, mask: np.ndarray) -> None:
+        keep = ~mask
+        self._sph, self._pose, self._lo, self._size = (self._sph[keep], self._pose[keep], self._lo[keep],
+                                                       self._size[keep])
+
+    def _add(self, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray, size: np.ndarray) -> None:
+        self._sph = np.concatenate([self._sph, sph])
+        self._pose = np.concatenate([self._pose, pose])
+        self._lo = np.concatenate([self._lo, lo])
+        self._size = np.concatenate([self._size, size])
+
+
+def _rows_of(stencil: Stencil) -> tuple[np.ndarray, np.ndarray]:
+    """(centre (S*P, 3) voxel units, squared reach (S*P,)) by row sphere * P + pose."""
+    return stencil.centre.reshape(-1, 3), exact_limit(stencil.rho.reshape(-1))
+
+
+def _assemble(stencil: Stencil, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray,
+              size: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs as per-row lists in a canonical order (row, coarsest leaf first, corner), so an updated list
+    is the same as a fresh one."""
+    S, P = stencil.n_spheres, stencil.n_poses
+    row = sph * P + pose
+    order = np.lexsort((lo[:, 2], lo[:, 1], lo[:, 0], -size, row))
+    row, lo, size = row[order], lo[order], size[order]
+    count = np.bincount(row, minlength=S * P).astype(np.int64)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+    # the leaf's voxel nearest the centre holds the leaf's point nearest it, so the sphere touches that voxel
+    c = stencil.centre.reshape(-1, 3)[row]
+    near = np.clip(c, lo, lo + size[:, None])
+    vox = np.clip(np.floor(near).astype(np.int64), lo, lo + size[:, None] - 1)
+    return first, count, vox
+
+
+def touched_rows(stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The lists from scratch (what :class:`TouchedRows` keeps up to date)."""
+    return TouchedRows().rows(stencil, abstraction)
+
+
+__all__ = ["Leaf", "TouchedRows", "solid_leaves_in", "touched_rows", "touching_pairs"]

@@ -1,0 +1,104 @@
+"""The touched lists kept up to date between checks are the lists computed from scratch, and both are what a
+brute force over every leaf of the abstraction says (core/touched.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from voxcegar.core.abstraction import Abstraction
+from voxcegar.core.geometry import exact_limit
+from voxcegar.core.loop import load_problem
+from voxcegar.core.touched import TouchedRows, touched_rows
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pick_and_place" / "collision.toml"
+
+
+def brute_force(stencil, a: Abstraction) -> set[tuple[int, int, int, int, int]]:
+    """(row, leaf corner x, y, z, side) for every row and SOLID leaf with squared box distance within the
+    row's exact limit: every leaf of every level, no box filter."""
+    m = a.max_res
+    boxes = []
+    for r, idx in a.leaves_by_level():
+        vals = a.pyramid[r][idx[:, 0], idx[:, 1], idx[:, 2]]
+        boxes += [(tuple(i * (m // r)), m // r) for i in idx[vals]]
+    lo = np.array([b[0] for b in boxes], dtype=float).reshape(-1, 3)
+    size = np.array([b[1] for b in boxes], dtype=float)
+    c = stencil.centre.reshape(-1, 3)
+    lim = exact_limit(stencil.rho.reshape(-1))
+    out = set()
+    for row in range(len(c)):
+        gap = np.maximum(0.0, np.maximum(lo - c[row], c[row] - (lo + size[:, None])))
+        for j in np.flatnonzero((gap ** 2).sum(axis=1) <= lim[row]):
+            out.add((row, *(int(v) for v in lo[j]), int(size[j])))
+    return out
+
+
+def as_set(stencil, a, rows) -> set[tuple[int, int, int, int, int]]:
+    first, count, vox = rows
+    m = a.max_res
+    out = set()
+    res = a.leaf_res_of(vox)
+    for row in np.flatnonzero(count):
+        for e in range(first[row], first[row] + count[row]):
+            s = m // int(res[e])
+            out.add((int(row), *(int(v) // s * s for v in vox[e]), s))
+    return out
+
+
+@pytest.fixture
+def problem():
+    return load_problem(EXAMPLE, 32)
+
+
+def test_fresh_lists_are_the_brute_force(problem):
+    a = Abstraction(problem.grid, 4)
+    rng = np.random.default_rng(1)
+    for _ in range(12):  # a partition refined at random SOLID leaves near the motion
+        first, count, vox = touched_rows(problem.stencil, a)
+        if not len(vox):
+            break
+        leaf = a.leaf_of(tuple(vox[rng.integers(len(vox))]))
+        if leaf.res < a.max_res:
+            a.refine(leaf)
+    rows = touched_rows(problem.stencil, a)
+    assert as_set(problem.stencil, a, rows) == brute_force(problem.stencil, a)
+    assert len(rows[2]) > 0
+
+
+def test_updated_lists_equal_fresh_ones_entry_for_entry(problem):
+    stencil = problem.stencil.copy()
+    a = Abstraction(problem.grid, 4)
+    kept = TouchedRows()
+    rng = np.random.default_rng(7)
+    for step in range(30):
+        got = kept.rows(stencil, a)
+        want = touched_rows(stencil, a)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+        first, count, vox = want
+        if step % 5 == 4:  # a motion refinement: shrink some poses' inflation, add poses between others
+            poses = rng.choice(stencil.n_poses, 5, replace=False)
+            stencil.set_inflation(poses, np.zeros(len(poses)))
+            p = int(rng.integers(stencil.n_poses - 1))
+            mid = 0.5 * (stencil.centre[:, p] + stencil.centre[:, p + 1]) * stencil.voxel_size + stencil.translate
+            stencil.add_poses(mid[:, None, :], np.zeros((stencil.n_spheres, 1)))
+        elif len(vox):  # split one to three SOLID leaves some row touches
+            for e in rng.choice(len(vox), min(3, len(vox)), replace=False):
+                leaf = a.leaf_of(tuple(vox[e]))
+                if leaf.res < a.max_res and a.is_leaf(leaf):
+                    a.refine(leaf)
+    assert a.refinements > 10
+    assert as_set(stencil, a, kept.rows(stencil, a)) == brute_force(stencil, a)
+
+
+def test_a_new_abstraction_starts_from_scratch(problem):
+    kept = TouchedRows()
+    a = Abstraction(problem.grid, 4)
+    kept.rows(problem.stencil, a)
+    a.refine(a.leaf_of(tuple(touched_rows(problem.stencil, a)[2][0])))
+    b = Abstraction(problem.grid, 4)  # unrefined: the kept lists of `a` must not leak into it
+    for g, w in zip(kept.rows(problem.stencil, b), touched_rows(problem.stencil, b), strict=True):
+        np.testing.assert_array_equal(g, w)
