@@ -104,3 +104,12 @@ def dump(rep: dict[str, Any] | None, path: Path) -> None:
     if rep is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(rep))
+
+
+def code_version(root: Path) -> str:
+    """HEAD's short hash, '+dirty' when core/, backends/ or plugins/ have uncommitted changes (the package is
+    installed editable, so a run uses the working tree as it is when it starts)."""
+    def git(*a: str) -> str:
+        return subprocess.run(["git", "-C", str(root), *a], capture_output=True, text=True).stdout.strip()
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "core", "backends", "plugins")
+    return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")

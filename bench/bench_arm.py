@@ -19,11 +19,10 @@ import csv
 import os
 import platform
 import re
-import subprocess
 from pathlib import Path
 
 from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import agree, dump, summary, verify
+from _cli_run import agree, code_version, dump, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "ur5_cell"
@@ -59,8 +58,7 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "voxcegar" / "bench")
     ap.add_argument("--out", type=Path, default=RESULTS / "arm.csv")
     args = ap.parse_args()
-    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                          text=True).stdout.strip()
+    head = code_version(ROOT)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"voxcegar at {head}; timeout {args.timeout:g} s per run", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -72,6 +70,7 @@ def main() -> None:
             toml = scenario_file(scen, args.cover_radius, args.step, args.cache)
             reference = None
             for backend in args.backends.split(","):
+                commit = code_version(ROOT)
                 r = verify(toml, backend=backend, base=4, max_res=args.max, timeout=args.timeout, refine=args.refine)
                 rep = r["report"]
                 dump(rep, args.cache / "reports" / f"ur5_{scen}_{args.max}_{backend}.json")
@@ -81,7 +80,7 @@ def main() -> None:
                        "spheres": (rep or {}).get("spheres", ""), "link": contact.get("link", ""),
                        "cover_ref": sum(len([m for m in it.get("motion", []) if m.get("kind") == "cover"])
                                         for it in (rep or {}).get("iterations", [])) if rep else "",
-                       "cover_radius": args.cover_radius, "step": args.step, "refine": args.refine, "commit": head,
+                       "cover_radius": args.cover_radius, "step": args.step, "refine": args.refine, "commit": commit,
                        **summary(rep)}
                 if backend == "explicit":
                     reference = rep

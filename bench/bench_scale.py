@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import agree, dump, summary, verify
+from _cli_run import agree, code_version, dump, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "pick_and_place"
@@ -169,8 +169,7 @@ def main() -> None:
     sizes = [int(v) for v in args.sizes.split(",")]
     backends = args.backends.split(",")
     solver_sizes = [int(v) for v in args.solver_sizes.split(",")]
-    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                          text=True).stdout.strip()
+    head = code_version(ROOT)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"voxcegar at {head}; timeout {args.timeout:g} s per run", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -185,11 +184,12 @@ def main() -> None:
             reference: dict[int, dict | None] = {}
             for n, mode, backend, base in plan(sizes, backends, solver_sizes):
                 toml = make_cell(scen, n, args.cache)
+                commit = code_version(ROOT)
                 r = verify(toml, backend=backend, base=base, max_res=n, timeout=args.timeout)
                 dump(r["report"], args.cache / "reports" / f"{scen}_{n}_{mode}_{backend}.json")
                 row = {"scenario": scen, "max": n, "mode": mode, "backend": backend, "base": base,
                        "verdict": r["verdict"], "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
-                       "commit": head, **summary(r["report"])}
+                       "commit": commit, **summary(r["report"])}
                 if mode == "direct":
                     reference[n] = r["report"]
                 else:
