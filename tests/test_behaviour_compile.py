@@ -1,0 +1,250 @@
+"""The behaviour-tree compiler on small trees whose graphs are worked out by hand from docs/behaviour.md.
+
+Targets lie on axes at multiples of the 1 cm step, so every sampled pose is known exactly; each expected
+graph below is the hand execution of the tree, tick by tick, not the compiler's output copied.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from voxcegar.core.behaviour.compile import CompiledBehaviour, compile_behaviour
+from voxcegar.core.behaviour.tree import BehaviourError, BtNode
+
+try:  # H1's spec module; until it lands, the contract's two dataclasses
+    from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
+except ImportError:  # pragma: no cover - only before core/behaviour/spec.py exists
+    @dataclass
+    class MotionType:  # type: ignore[no-redef]
+        port: str
+        path: str
+
+    @dataclass
+    class BehaviourSpec:  # type: ignore[no-redef]
+        tree: BtNode
+        motions: dict
+        outcomes: dict
+        targets: dict
+        start: str
+        step: float
+        motion_failure: str = "never"
+        sample: Callable | None = None
+        point: Callable | None = None
+
+
+TARGETS = {"home": [0.0, 0.0, 0.0], "A": [0.03, 0.0, 0.0], "B": [0.03, 0.02, 0.0], "C": [0.0, 0.02, 0.0]}
+
+
+def N(kind: str, *children: BtNode, name: str | None = None, line: int = 1, **attrs: str) -> BtNode:
+    return BtNode(kind, name or kind, dict(attrs), list(children), "", "task.xml", line)
+
+
+def paths(root: BtNode, prefix: str = "Main") -> BtNode:
+    """Give every node its ``Main/...`` path (what the front end does)."""
+    root.path = f"{prefix}/{root.name}"
+    for c in root.children:
+        paths(c, root.path)
+    return root
+
+
+def spec(tree: BtNode, outcomes: dict[str, str] | None = None, **kw) -> BehaviourSpec:
+    return BehaviourSpec(paths(tree), {"MoveL": MotionType("target", "linear")}, outcomes or {},
+                         {k: np.array(v) for k, v in TARGETS.items()}, kw.pop("start", "home"), 0.01, **kw)
+
+
+def executions(cb: CompiledBehaviour, k: int) -> set[tuple]:
+    """Every execution of at most k ticks: ((events, position) per tick), ending at a finished state or k."""
+    g = cb.graph
+    out: set[tuple] = set()
+
+    def go(u: int, run: tuple) -> None:
+        if u in cb.finished or len(run) == k:
+            out.add(run + ((cb.finished.get(u, "..."),),))
+            return
+        for v in g.successors[u]:
+            ev = tuple((e["node"], e["status"]) for e in cb.ticks[(u, v)])
+            go(v, run + ((ev, tuple(np.round(g.positions[v], 9))),))
+
+    go(g.start, ())
+    return out
+
+
+def xs(*values: float) -> list[list[float]]:
+    return [[v, 0.0, 0.0] for v in values]
+
+
+def test_a_sequence_of_two_moves_is_a_chain_of_its_poses_and_ticks():
+    cb = compile_behaviour(spec(N("Sequence", N("MoveL", name="a", target="A"), N("MoveL", name="b", target="B"))))
+    g = cb.graph
+    # home -> A in 3 steps (the tick reaching A is RUNNING), then A SUCCESS and B's first step in one tick
+    want = xs(0, 0.01, 0.02, 0.03) + [[0.03, 0.01, 0], [0.03, 0.02, 0], [0.03, 0.02, 0]]
+    assert np.allclose(g.positions, want, atol=1e-12)
+    assert g.successors == [(1,), (2,), (3,), (4,), (5,), (6,), (6,)]
+    a, b = "Main/Sequence/a", "Main/Sequence/b"
+    assert cb.ticks[(0, 1)] == cb.ticks[(1, 2)] == cb.ticks[(2, 3)] == [{"node": a, "status": "RUNNING"}]
+    assert cb.ticks[(3, 4)] == [{"node": a, "status": "SUCCESS"}, {"node": b, "status": "RUNNING"}]
+    assert cb.ticks[(5, 6)] == [{"node": b, "status": "SUCCESS"}]
+    assert cb.finished == {6: "SUCCESS"} and cb.ticks[(6, 6)] == []
+    assert [g.segment_names[s] for s in g.segment_of] == (
+        ["start"] + ["Main/Sequence/a(target=A)"] * 3 + ["Main/Sequence/b(target=B)"] * 3)
+    # behaviour_of skips ids added later by motion refinement and names where the robot was
+    assert cb.behaviour_of([2, 3, 99, 4]) == [{"node": a, "status": "RUNNING", "pose": 2},
+                                              {"node": a, "status": "SUCCESS", "pose": 3},
+                                              {"node": b, "status": "RUNNING", "pose": 3}]
+
+
+def test_a_fallback_over_an_any_condition_reaches_both_branches():
+    tree = N("Fallback", N("IsNear"), N("MoveL", target="A"))
+    cb = compile_behaviour(spec(tree, {"IsNear": "any"}))
+    near, move = "Main/Fallback/IsNear", "Main/Fallback/MoveL"
+    p0, p1, p2, p3 = ((0.0, 0.0, 0.0), (0.01, 0.0, 0.0), (0.02, 0.0, 0.0), (0.03, 0.0, 0.0))
+    assert executions(cb, 10) == {
+        ((((near, "SUCCESS"),), p0), ("SUCCESS",)),
+        ((((near, "FAILURE"), (move, "RUNNING")), p1), (((move, "RUNNING"),), p2), (((move, "RUNNING"),), p3),
+         (((move, "SUCCESS"),), p3), ("SUCCESS",)),
+    }
+    assert cb.n_states == 6   # start, done at home, three poses on the way, done at A
+
+
+def test_a_reactive_sequence_halts_the_motion_and_the_next_starts_where_the_robot_stopped():
+    tree = N("Fallback", N("ReactiveSequence", N("IsClear"), N("MoveL", name="toA", target="A")),
+             N("MoveL", name="toC", target="C"))
+    cb = compile_behaviour(spec(tree, {"IsClear": "any"}))
+    g = cb.graph
+    clear, to_a, to_c = "Main/Fallback/ReactiveSequence/IsClear", "Main/Fallback/ReactiveSequence/toA", \
+        "Main/Fallback/toC"
+    # halted at (0.01, 0, 0): the path to C = (0, 0.02, 0) is 0.02236 m long, so 3 equal steps from there
+    here, c = np.array([0.01, 0.0, 0.0]), np.array([0.0, 0.02, 0.0])
+    u = next(i for i in range(cb.n_states) if np.allclose(g.positions[i], here) and i not in cb.finished
+             and any(e["node"] == to_a for t in cb.ticks if t[1] == i for e in cb.ticks[t]))
+    first = here + (c - here) / 3
+    v = next(v for v in g.successors[u] if np.allclose(g.positions[v], first, atol=1e-12))
+    assert cb.ticks[(u, v)] == [{"node": clear, "status": "FAILURE"}, {"node": to_c, "status": "RUNNING"}]
+    w = g.successors[v][0]
+    assert np.allclose(g.positions[w], here + 2 * (c - here) / 3, atol=1e-12)
+    # every interrupted start (home, 1 cm, 2 cm, at A) gets its own path to C: 1 + 3 + 3 + 3 distinct poses
+    # besides A's line, and the direct path from home
+    starts = {tuple(np.round(g.positions[i], 9)) for i in range(cb.n_states)}
+    for x in (0.0, 0.01, 0.02, 0.03):
+        h = np.array([x, 0.0, 0.0])
+        n = int(np.ceil(np.linalg.norm(c - h) / 0.01 - 1e-9))
+        for j in range(1, n + 1):
+            assert tuple(np.round(h + j * (c - h) / n, 9)) in starts
+
+
+def test_repeat_counts_its_cycles_one_tick_each():
+    cb = compile_behaviour(spec(N("Repeat", N("AlwaysSuccess"), num_cycles="3")))
+    ok = (("Main/Repeat/AlwaysSuccess", "SUCCESS"),)
+    origin = (0.0, 0.0, 0.0)
+    # the wake-up signal ends the tick after each instantaneous cycle: three ticks, then SUCCESS
+    assert executions(cb, 10) == {((ok, origin), (ok, origin), (ok, origin), ("SUCCESS",))}
+    forever = compile_behaviour(spec(N("Repeat", N("AlwaysSuccess"), num_cycles="-1")))
+    # the start (all IDLE), then Repeat RUNNING forever: no count is kept, so one state loops
+    assert forever.graph.successors == [(1,), (1,)] and not forever.finished
+
+
+def test_repeat_around_a_motion_moves_it_the_given_number_of_times():
+    tree = N("Repeat", N("Sequence", N("MoveL", name="out", target="A"), N("MoveL", name="back", target="home")),
+             num_cycles="2")
+    cb = compile_behaviour(spec(tree))
+    (run,) = executions(cb, 40)
+    xs_run = [round(step[1][0], 9) for step in run[:-1]]
+    # out 1, 2, 3; back 2, 1, 0; then again (the tick of back's SUCCESS starts the next cycle's first step)
+    assert xs_run == [0.01, 0.02, 0.03, 0.02, 0.01, 0.0, 0.01, 0.02, 0.03, 0.02, 0.01, 0.0, 0.0]
+    assert run[-1] == ("SUCCESS",)
+
+
+def test_a_timeout_may_fire_at_every_later_tick_and_halts_the_motion():
+    cb = compile_behaviour(spec(N("Timeout", N("MoveL", target="A"), msec="100")))
+    move = (("Main/Timeout/MoveL", "RUNNING"),)
+    ends = {(run[-2][1], run[-1][0]) for run in executions(cb, 10)}
+    # never in the first tick; then FAILURE wherever the robot is, or the motion ends with SUCCESS at A
+    assert ends == {((0.01, 0.0, 0.0), "FAILURE"), ((0.02, 0.0, 0.0), "FAILURE"), ((0.03, 0.0, 0.0), "FAILURE"),
+                    ((0.03, 0.0, 0.0), "SUCCESS")}
+    fired = [run for run in executions(cb, 10) if len(run) == 3]
+    assert fired == [((move, (0.01, 0.0, 0.0)), ((), (0.01, 0.0, 0.0)), ("FAILURE",))]
+
+
+def test_two_motions_at_once_under_a_parallel_is_an_error_naming_the_line():
+    tree = N("Parallel", N("MoveL", name="a", target="A", line=7), N("MoveL", name="b", target="C", line=8))
+    with pytest.raises(BehaviourError, match=r"task\.xml:8: .*Main/Parallel/b.*Main/Parallel/a"):
+        compile_behaviour(spec(tree))
+
+
+def test_unknown_nodes_missing_targets_and_unset_entries_are_errors():
+    with pytest.raises(BehaviourError, match=r"task\.xml:4: Frobnicate .*unknown node type"):
+        compile_behaviour(spec(N("Sequence", N("Frobnicate", line=4))))
+    with pytest.raises(BehaviourError, match=r"task\.xml:1: .*target='nowhere' names no target"):
+        compile_behaviour(spec(N("MoveL", target="nowhere")))
+    with pytest.raises(BehaviourError, match=r"task\.xml:1: .*'g' is read before it is set"):
+        compile_behaviour(spec(N("MoveL", target="{g}")))
+    with pytest.raises(BehaviourError, match="more than 3 reachable states"):
+        compile_behaviour(spec(N("MoveL", target="A")), max_states=3)
+
+
+def test_two_ticks_into_one_state_keep_their_own_events():
+    tree = N("Sequence", N("Fallback", N("C1"), N("C2")), N("MoveL", target="A"))
+    cb = compile_behaviour(spec(tree, {"C1": "any", "C2": "any"}))
+    c1, c2, mv = "Main/Sequence/Fallback/C1", "Main/Sequence/Fallback/C2", "Main/Sequence/MoveL"
+    first = {tuple((e["node"], e["status"]) for e in cb.ticks[(0, v)]) for v in cb.graph.successors[0]}
+    assert first == {((c1, "SUCCESS"), (mv, "RUNNING")), ((c1, "FAILURE"), (c2, "SUCCESS"), (mv, "RUNNING")),
+                     ((c1, "FAILURE"), (c2, "FAILURE"))}
+    assert len(executions(cb, 10)) == 3
+
+
+def test_a_blackboard_target_and_a_protective_stop():
+    tree = N("Sequence", N("Script", code="g := 'A'"), N("MoveL", target="{g}"))
+    cb = compile_behaviour(spec(tree, motion_failure="anywhere"))
+    ends = sorted((run[-2][1][0], run[-1][0], len(run)) for run in executions(cb, 10))
+    # the first tick may already stop (FAILURE at home), or any later one before A; SUCCESS at A
+    assert ends == [(0.0, "FAILURE", 2), (0.01, "FAILURE", 3), (0.02, "FAILURE", 4), (0.03, "SUCCESS", 5)]
+
+
+def test_subtree_init_runs_when_ticked_idle():
+    sub = N("SubTree", N("MoveL", target="{Sub.goal}"), name="Sub", _init="Sub.goal := 'C'")
+    cb = compile_behaviour(spec(sub))
+    (run,) = executions(cb, 10)
+    assert [step[1] for step in run[:-1]] == [(0.0, 0.01, 0.0), (0.0, 0.02, 0.0), (0.0, 0.02, 0.0)]
+
+
+def _problem(cb: CompiledBehaviour):
+    """A 1 m cell at Max 16 with one SOLID block x, y, z in [0.625, 0.75]x[0.4375, 0.5625]^2 and a 2 cm sphere."""
+    from voxcegar.core.body import SphereBody
+    from voxcegar.core.geometry import Stencil
+    from voxcegar.core.grid import VoxelGrid
+    from voxcegar.core.loop import Problem
+    occ = np.zeros((16, 16, 16), dtype=bool)
+    occ[10:12, 7:9, 7:9] = True
+    grid = VoxelGrid(occ, np.zeros(3), 1.0)
+    g = cb.graph
+    body = SphereBody([((0.0, 0.0, 0.0), 0.02)])
+    infl = body.inflation(g.configs, g.edges(), g.n_poses)
+    st = Stencil.from_centres(body.centres(g.configs), body.radii, infl, grid.translate, grid.voxel_size,
+                              grid.resolution, 0.0)
+    return Problem("bt", grid, g, st, st.envelope(occupancy=occ), body)
+
+
+@pytest.mark.parametrize("wait, verdict", [("wall", "UNSAFE"), ("aside", "SAFE")])
+def test_the_loop_finds_the_collision_only_on_the_recovery_branch(wait, verdict):
+    from voxcegar.core import plugins
+    from voxcegar.core.loop import run
+    targets = {"home": np.array([0.2, 0.5, 0.5]), "wall": np.array([0.8, 0.5, 0.5]),
+               "aside": np.array([0.4, 0.5, 0.5])}
+    # IsClear succeeding ends the run at home; failing moves to the wait target: through the block or short of it
+    tree = paths(N("Fallback", N("IsClear"), N("MoveL", name="wait", target=wait)))
+    s = BehaviourSpec(tree, {"MoveL": MotionType("target", "linear")}, {"IsClear": "any"}, targets, "home", 0.05)
+    cb = compile_behaviour(s)
+    cls = plugins.get_backend("explicit")
+    out = run(_problem(cb), cls(), plugins.get_refiner("single")(), plugins.get_encoding(cls.preferred_encoding)(),
+              4)
+    assert out.verdict.value == verdict.lower()
+    if verdict == "UNSAFE":
+        events = cb.behaviour_of([st["pose"] for st in out.counterexample.steps])
+        assert events[0] == {"node": "Main/Fallback/IsClear", "status": "FAILURE", "pose": 0}
+        assert {e["node"] for e in events} == {"Main/Fallback/IsClear", "Main/Fallback/wait"}
+        # the block's face is at x = 0.625 (voxel 10 of 16): the 2 cm sphere's centre touches it at x = 0.605
+        assert out.contact.position == pytest.approx([0.605, 0.5, 0.5], abs=1e-6)
