@@ -248,3 +248,22 @@ def test_the_loop_finds_the_collision_only_on_the_recovery_branch(wait, verdict)
         assert {e["node"] for e in events} == {"Main/Fallback/IsClear", "Main/Fallback/wait"}
         # the block's face is at x = 0.625 (voxel 10 of 16): the 2 cm sphere's centre touches it at x = 0.605
         assert out.contact.position == pytest.approx([0.605, 0.5, 0.5], abs=1e-6)
+
+
+def test_a_finished_stateful_condition_re_ticked_returns_its_status_again():
+    # WhileDoElse re-ticks its condition every tick; a Sleep that finished is not reset while the body runs,
+    # so StatefulActionNode::tick returns SUCCESS again (no new timer) until the WhileDoElse resets it
+    tree = N("WhileDoElse", N("Sleep", msec="10"), N("MoveL", target="A"))
+    cb = compile_behaviour(spec(tree))
+    sleep, move = "Main/WhileDoElse/Sleep", "Main/WhileDoElse/MoveL"
+    runs = executions(cb, 10)
+    # the Sleep may wait any number of ticks before it expires; after that it stays SUCCESS
+    waits = {sum(1 for t in run[:-1] if t[0] == ((sleep, "RUNNING"),)) for run in runs}
+    assert waits == set(range(1, 11))   # 10: still waiting when the bound cuts the run
+    done = [run for run in runs if run[-1] == ("SUCCESS",)]
+    assert {run[-5:] for run in done} == {(
+        (((sleep, "SUCCESS"), (move, "RUNNING")), (0.01, 0.0, 0.0)),
+        (((sleep, "SUCCESS"), (move, "RUNNING")), (0.02, 0.0, 0.0)),
+        (((sleep, "SUCCESS"), (move, "RUNNING")), (0.03, 0.0, 0.0)),
+        (((sleep, "SUCCESS"), (move, "SUCCESS")), (0.03, 0.0, 0.0)),
+        ("SUCCESS",))}

@@ -367,7 +367,9 @@ class _Compiler:
         yield SUCCESS, c
 
     def t_Sleep(self, i: int, c: _Ctx):
-        if c.st[i] == IDLE:   # onStart: RUNNING unless msec <= 0; the timer never expires in its first tick
+        if c.st[i] in DONE:   # StatefulActionNode::tick re-ticked before a reset: its last status again
+            yield c.st[i], c
+        elif c.st[i] == IDLE:   # onStart: RUNNING unless msec <= 0; the timer never expires in its first tick
             yield (SUCCESS if self._int_attr(i, "msec", None) <= 0 else RUNNING), c
         else:                 # onRunning: still waiting, or expired
             a, b = _split(c, 2)
@@ -376,6 +378,9 @@ class _Compiler:
 
     def t_motion(self, i: int, c: _Ctx):
         anywhere = self.spec.motion_failure == "anywhere"
+        if c.st[i] in DONE:   # re-ticked before a reset (StatefulActionNode): its last status, no motion
+            yield c.st[i], c
+            return
         if c.st[i] == IDLE:   # onStart: the path from here
             port = self.spec.motions[self.nodes[i].kind].port
             target = self.read(i, port, c)
