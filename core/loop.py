@@ -64,6 +64,8 @@ class Problem:
     body: Body = field(default_factory=lambda: SphereBody([((0.0, 0.0, 0.0), 0.0)]))
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    #: a behaviour tree's compiled model (core.behaviour.compile.CompiledBehaviour): the report names its ticks
+    behaviour: Any = None
 
     @property
     def envelope(self) -> np.ndarray:
@@ -86,8 +88,12 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None, 
     ``deadline`` (time.perf_counter seconds): :class:`PrepareTimeout` when it passes. ``envelope=False``: leave
     the swept envelope to be computed when first asked for (the ``touched`` encoding never asks)."""
     body = body_of(scenario)
-    graph = build_pose_graph([(s.name, s.waypoints) for s in scenario.segments], scenario.start,
-                             scenario.next, scenario.step, **body_sampling(body, scenario.step))
+    compiled = getattr(scenario, "behaviour", None)
+    if compiled is not None:  # a behaviour tree: its compiled states are the poses (the loop refines a copy)
+        graph = compiled.graph.copy()
+    else:
+        graph = build_pose_graph([(s.name, s.waypoints) for s in scenario.segments], scenario.start,
+                                 scenario.next, scenario.step, **body_sampling(body, scenario.step))
     inflation = body.inflation(graph.configs, graph.edges(), graph.n_poses)                 # (S, P)
     clearance = float(getattr(scenario, "clearance", 0.0))
     centres = body.centres(graph.configs)                                                   # (S, P, 3)
@@ -117,7 +123,7 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None, 
     if stencil.exact:
         notes.append(f"{len(stencil.exact)} pose row(s) use the exact sphere test where the sub-voxel one was loose "
                      f"against a SOLID voxel")
-    return Problem(scenario.name, grid, graph, stencil, swept, body, notes, warnings)
+    return Problem(scenario.name, grid, graph, stencil, swept, body, notes, warnings, compiled)
 
 
 def body_of(scenario: Scenario) -> Body:

@@ -36,7 +36,7 @@ VERIFY_DEFAULTS: dict[str, Any] = {
     "base": 4, "max": None, "backend": "explicit", "refine": "single", "encoding": None, "timeout": None,
 }
 
-_TOP_KEYS = ("name", "environment", "robot", "motion", "behaviour", "verify")
+_TOP_KEYS = ("name", "environment", "robot", "motion", "behaviour", "targets", "verify")
 _ENV_KINDS = ("binvox", "npy", "boxes", "mesh")
 # Keys each environment kind accepts; anything else is an error, not ignored,
 # because a stray `translate` next to a binvox would silently do nothing.
@@ -139,6 +139,11 @@ class Scenario:
     clearance: float = 0.0
     #: an arm (``robot.urdf``): a voxcegar.core.robot.body.ArmBody; segments are then joint values
     arm: Any = None
+    #: ``[behaviour] tree``: the compiled tree (core.behaviour.compile.CompiledBehaviour), whose graph is the
+    #: motion; ``segments`` and ``next`` are then empty and ``start`` is a target name
+    behaviour: Any = None
+    #: the tree's core.behaviour.spec.BehaviourSpec (what was compiled), or None
+    behaviour_spec: Any = None
 
 
 
@@ -272,6 +277,12 @@ def load_scenario(path: str | Path) -> Scenario:
 
     motion = c.table(c.required(doc, "", "motion"), "motion", ("step", "segment"))
     step = c.length(c.required(motion, "motion", "step"), "motion.step")
+    beh = doc.get("behaviour")
+    if isinstance(beh, dict) and "tree" in beh:
+        return _tree_scenario(c, doc, p, name=name, environment=environment, radius=radius, step=step,
+                              spheres=spheres, clearance=clearance, arm=arm, attach=attach, motion=motion)
+    if "targets" in doc:
+        raise c.fail("targets", doc["targets"], "targets are for a behaviour tree ([behaviour] tree = ...)")
     segments = _segments(c, c.required(motion, "motion", "segment"), arm, p.parent)
     if arm is not None:
         from .robot.spec import attach_parts
@@ -285,6 +296,26 @@ def load_scenario(path: str | Path) -> Scenario:
     return Scenario(path=p, name=name, environment=environment, radius=radius, step=step,
                     segments=segments, start=start, next=nxt, verify=verify, warnings=warnings,
                     spheres=spheres, clearance=clearance, arm=arm)
+
+
+def _tree_scenario(c: _Checker, doc: dict, p: Path, *, name: str, environment: Environment, radius: float,
+                   step: float, spheres: list, clearance: float, arm: Any, attach: list[dict], motion: dict
+                   ) -> Scenario:
+    """A scenario whose motion is a behaviour tree: the tree loaded, checked against the keys and compiled."""
+    from .behaviour.compile import compile_behaviour
+    from .behaviour.spec import parse_behaviour
+
+    if "segment" in motion:
+        raise c.fail("motion.segment", _MISSING, "not used with [behaviour] tree (the tree's motions and [targets] "
+                     "are the motion)")
+    if attach:
+        raise c.fail("robot.attach", _MISSING, "payloads with a behaviour tree are not supported yet")
+    spec = parse_behaviour(c, doc["behaviour"], doc.get("targets"), p.parent, step, arm)
+    compiled = compile_behaviour(spec)
+    verify = _verify(c, doc.get("verify", {}))
+    return Scenario(path=p, name=name, environment=environment, radius=radius, step=step, segments=[],
+                    start=spec.start, next={}, verify=verify, warnings=[], spheres=spheres, clearance=clearance,
+                    arm=arm, behaviour=compiled, behaviour_spec=spec)
 
 
 def _robot(c: _Checker, value: Any) -> tuple[list[tuple[tuple[float, float, float], float]], float]:

@@ -1,0 +1,52 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- pick_and_place.xml with an interruptible retreat: a ReactiveSequence re-checks IsHumanNear at every
+     pose of the retreat and halts it where the robot is when the human has gone; the cycle then goes on
+     to place from there (ForceSuccess). -->
+<root BTCPP_format="4" main_tree_to_execute="PickAndPlace">
+  <BehaviorTree ID="PickAndPlace">
+    <Sequence name="cycle">
+      <SubTree ID="Pick" name="pick" above="pick_above" at="pick"/>
+      <Fallback name="wait_for_human">
+        <Inverter name="no_human_near">
+          <IsHumanNear/>
+        </Inverter>
+        <ForceSuccess name="interruptible">
+          <ReactiveSequence name="retreat_while_near">
+            <IsHumanNear/>
+            <MoveL name="retreat" target="wait_pose"/>
+          </ReactiveSequence>
+        </ForceSuccess>
+      </Fallback>
+      <Script code="goal := 'place_above'"/>
+      <MoveL name="to_place" target="{goal}"/>
+      <MoveL name="down" target="place"/>
+      <OpenGripper/>
+      <MoveL name="up" target="{goal}"/>
+      <MoveL name="home" target="home"/>
+    </Sequence>
+  </BehaviorTree>
+
+  <BehaviorTree ID="Pick">
+    <Sequence>
+      <MoveL name="approach" target="{above}"/>
+      <RetryUntilSuccessful num_attempts="3">
+        <Sequence name="grasp">
+          <MoveL name="down" target="{at}"/>
+          <CloseGripper/>
+        </Sequence>
+      </RetryUntilSuccessful>
+      <MoveL name="lift" target="{above}"/>
+    </Sequence>
+  </BehaviorTree>
+
+  <TreeNodesModel>
+    <SubTree ID="Pick">
+      <input_port name="above"/>
+      <input_port name="at"/>
+    </SubTree>
+    <Action ID="MoveL"><input_port name="target"/></Action>
+    <Action ID="CloseGripper"/>
+    <Action ID="OpenGripper"/>
+    <Condition ID="IsHumanNear"/>
+  </TreeNodesModel>
+</root>
