@@ -29,7 +29,7 @@ EXAMPLE = ROOT / "examples" / "ur5_cell"
 RESULTS = ROOT / "bench" / "results"
 
 COLS = ["scenario", "backend", "max", "spheres", "poses", "verdict", "length", "contact_pose", "link", "checks",
-        "refinements", "cover_ref", "motion_ref", "loop_s", "total_s", "wall_s", "peak_mb", "agree", "note"]
+        "refinements", "cover_ref", "motion_ref", "loop_s", "total_s", "wall_s", "peak_mb", "load", "agree", "note"]
 
 
 def scenario_file(name: str, cover_radius: float, step: float, cache: Path) -> Path:
@@ -70,7 +70,7 @@ def main() -> None:
             toml = scenario_file(scen, args.cover_radius, args.step, args.cache)
             reference = None
             for backend in args.backends.split(","):
-                commit = code_version(ROOT)
+                commit, load = code_version(ROOT), round(os.getloadavg()[0], 1)  # load: other users of the cores
                 r = verify(toml, backend=backend, base=4, max_res=args.max, timeout=args.timeout, refine=args.refine)
                 rep = r["report"]
                 dump(rep, args.cache / "reports" / f"ur5_{scen}_{args.max}_{backend}.json")
@@ -80,7 +80,8 @@ def main() -> None:
                        "spheres": (rep or {}).get("spheres", ""), "link": contact.get("link", ""),
                        "cover_ref": sum(len([m for m in it.get("motion", []) if m.get("kind") == "cover"])
                                         for it in (rep or {}).get("iterations", [])) if rep else "",
-                       "cover_radius": args.cover_radius, "step": args.step, "refine": args.refine, "commit": commit,
+                       "cover_radius": args.cover_radius, "step": args.step, "refine": args.refine,
+                       "commit": commit, "load": load,
                        **summary(rep)}
                 if backend == "explicit":
                     reference = rep

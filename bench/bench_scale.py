@@ -39,7 +39,7 @@ RESULTS = ROOT / "bench" / "results"
 PLATES = {"collision": 0.790, "near_miss": 0.8265}
 
 COLS = ["scenario", "max", "mode", "backend", "base", "verdict", "length", "contact_pose", "checks",
-        "refinements", "poses", "loop_s", "total_s", "wall_s", "peak_mb", "agree", "note"]
+        "refinements", "poses", "loop_s", "total_s", "wall_s", "peak_mb", "load", "agree", "note"]
 FCL_COLS = ["scenario", "max", "poses", "near_voxels", "boxes", "load_s", "build_s", "check_s", "hit_poses",
             "first_hit", "peak_mb", "voxcegar_s", "ratio"]
 
@@ -184,12 +184,12 @@ def main() -> None:
             reference: dict[int, dict | None] = {}
             for n, mode, backend, base in plan(sizes, backends, solver_sizes):
                 toml = make_cell(scen, n, args.cache)
-                commit = code_version(ROOT)
+                commit, load = code_version(ROOT), round(os.getloadavg()[0], 1)  # load: other users of the cores
                 r = verify(toml, backend=backend, base=base, max_res=n, timeout=args.timeout)
                 dump(r["report"], args.cache / "reports" / f"{scen}_{n}_{mode}_{backend}.json")
                 row = {"scenario": scen, "max": n, "mode": mode, "backend": backend, "base": base,
                        "verdict": r["verdict"], "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
-                       "commit": commit, **summary(r["report"])}
+                       "commit": commit, "load": load, **summary(r["report"])}
                 if mode == "direct":
                     reference[n] = r["report"]
                 else:
