@@ -14,6 +14,7 @@ import pytest
 
 from voxcegar.core.behaviour.compile import CompiledBehaviour, compile_behaviour
 from voxcegar.core.behaviour.tree import BehaviourError, BtNode
+from voxcegar.core.motion import sample_polyline
 
 try:  # H1's spec module; until it lands, the contract's two dataclasses
     from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
@@ -67,7 +68,7 @@ def executions(cb: CompiledBehaviour, k: int) -> set[tuple]:
             return
         for v in g.successors[u]:
             ev = tuple((e["node"], e["status"]) for e in cb.ticks[(u, v)])
-            go(v, run + ((ev, tuple(np.round(g.positions[v], 9))),))
+            go(v, run + ((ev, tuple(round(float(x), 9) for x in g.positions[v])),))
 
     go(g.start, ())
     return out
@@ -267,3 +268,89 @@ def test_a_finished_stateful_condition_re_ticked_returns_its_status_again():
         (((sleep, "SUCCESS"), (move, "RUNNING")), (0.03, 0.0, 0.0)),
         (((sleep, "SUCCESS"), (move, "SUCCESS")), (0.03, 0.0, 0.0)),
         ("SUCCESS",))}
+
+
+O = (0.0, 0.0, 0.0)
+
+
+def test_sequence_with_memory_ends_the_tick_after_an_instant_child_and_keeps_its_place():
+    seq = compile_behaviour(spec(N("Sequence", N("AlwaysSuccess"), N("C")), {"C": "any"}))
+    mem = compile_behaviour(spec(N("SequenceWithMemory", N("AlwaysSuccess"), N("C")), {"C": "any"}))
+    a, c = ("Main/Sequence/AlwaysSuccess", "Main/Sequence/C")
+    assert executions(seq, 5) == {((((a, "SUCCESS"), (c, "SUCCESS")), O), ("SUCCESS",)),
+                                  ((((a, "SUCCESS"), (c, "FAILURE")), O), ("FAILURE",))}
+    a, c = ("Main/SequenceWithMemory/AlwaysSuccess", "Main/SequenceWithMemory/C")
+    # the wake-up signal: AlwaysSuccess's tick returns RUNNING, C runs in the next tick
+    assert executions(mem, 5) == {((((a, "SUCCESS"),), O), (((c, "SUCCESS"),), O), ("SUCCESS",)),
+                                  ((((a, "SUCCESS"),), O), (((c, "FAILURE"),), O), ("FAILURE",))}
+
+
+def test_a_parallel_may_halt_the_motion_it_moved_in_the_same_tick():
+    tree = N("Parallel", N("MoveL", target="A"), N("C"), success_count="1", failure_count="1")
+    cb = compile_behaviour(spec(tree, {"C": "any"}))
+    m, c = "Main/Parallel/MoveL", "Main/Parallel/C"
+    p1 = (0.01, 0.0, 0.0)
+    assert executions(cb, 5) == {((((m, "RUNNING"), (c, "SUCCESS")), p1), ("SUCCESS",)),
+                                 ((((m, "RUNNING"), (c, "FAILURE")), p1), ("FAILURE",))}
+
+
+def test_a_switch_follows_the_blackboard():
+    tree = N("Sequence", N("Script", code="x := 2"),
+             N("Switch2", N("MoveL", name="one", target="A"), N("MoveL", name="two", target="C"), N("AlwaysFailure"),
+               variable="{x}", case_1="1", case_2="2"))
+    (run,) = executions(compile_behaviour(spec(tree)), 10)
+    assert [t[1] for t in run[:-1]] == [(0.0, 0.01, 0.0), (0.0, 0.02, 0.0), (0.0, 0.02, 0.0)]
+    assert run[0][0] == (("Main/Sequence/Script", "SUCCESS"), ("Main/Sequence/Switch2/two", "RUNNING"))
+
+
+def test_a_while_condition_turning_false_halts_the_motion_where_it_is():
+    tree = N("Sequence", N("Script", code="x := 1"),
+             N("ReactiveSequence", N("Fallback", N("C"), N("Script", code="x := 0")),
+               N("MoveL", target="A", _while="x == 1")))
+    cb = compile_behaviour(spec(tree, {"C": "any"}))
+    base = "Main/Sequence/ReactiveSequence/"
+    stop = ((base + "Fallback/C", "FAILURE"), (base + "Fallback/Script", "SUCCESS"), (base + "MoveL", "SKIPPED"))
+    ends = {(run[-2][1], run[-2][0][-3:] == stop, run[-1][0]) for run in executions(cb, 10)}
+    # C failing sets x to 0: the running motion is halted (SKIPPED) and the sequence succeeds where the robot is
+    assert ends == {(O, True, "SUCCESS"), ((0.01, 0.0, 0.0), True, "SUCCESS"), ((0.02, 0.0, 0.0), True, "SUCCESS"),
+                    ((0.03, 0.0, 0.0), True, "SUCCESS"), ((0.03, 0.0, 0.0), False, "SUCCESS")}
+
+
+def test_run_once_returns_its_first_status_without_ticking_again():
+    tree = N("Repeat", N("RunOnce", N("C"), then_skip="false"), num_cycles="2")
+    c = "Main/Repeat/RunOnce/C"
+    assert executions(compile_behaviour(spec(tree, {"C": "any"})), 5) == {
+        ((((c, "SUCCESS"),), O), ((), O), ("SUCCESS",)), ((((c, "FAILURE"),), O), ("FAILURE",))}
+
+
+def test_a_delay_never_expires_in_its_first_tick():
+    cb = compile_behaviour(spec(N("Delay", N("AlwaysSuccess"), delay_msec="100")))
+    ok = ((("Main/Delay/AlwaysSuccess", "SUCCESS"),), O)
+    wait = ((), O)
+    assert executions(cb, 4) == {(wait, ok, ("SUCCESS",)), (wait, wait, ok, ("SUCCESS",)),
+                                 (wait, wait, wait, ok, ("SUCCESS",)), (wait, wait, wait, wait, ("...",))}
+
+
+def test_post_conditions_write_the_blackboard():
+    tree = N("Sequence", N("ForceSuccess", N("C", _onSuccess="x := 5", _onFailure="x := 6")),
+             N("ScriptCondition", code="x == 5"))
+    c, sc = "Main/Sequence/ForceSuccess/C", "Main/Sequence/ScriptCondition"
+    assert executions(compile_behaviour(spec(tree, {"C": "any"})), 5) == {
+        ((((c, "SUCCESS"), (sc, "SUCCESS")), O), ("SUCCESS",)),
+        ((((c, "FAILURE"), (sc, "FAILURE")), O), ("FAILURE",))}
+
+
+def test_an_arm_moves_in_joint_space_and_reports_tool_points():
+    def point(q):   # a planar two-link arm of unit links: joints (n, 2) -> tool points (n, 3)
+        q = np.atleast_2d(q)
+        x = np.cos(q[:, 0]) + np.cos(q[:, 0] + q[:, 1])
+        y = np.sin(q[:, 0]) + np.sin(q[:, 0] + q[:, 1])
+        return np.stack([x, y, np.zeros(len(q))], axis=1)
+
+    s = BehaviourSpec(paths(N("MoveJ", target="up")), {"MoveJ": MotionType("target", "joint")}, {},
+                      {"zero": np.array([0.0, 0.0]), "up": np.array([0.03, 0.0])}, "zero", 0.01,
+                      sample=lambda w: sample_polyline(w, 0.01), point=point)
+    cb = compile_behaviour(s)
+    g = cb.graph
+    assert np.allclose(g.joints, [[0, 0], [0.01, 0], [0.02, 0], [0.03, 0], [0.03, 0]], atol=1e-12)
+    assert np.allclose(g.positions, point(g.joints))

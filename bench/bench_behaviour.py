@@ -1,0 +1,162 @@
+"""Bench: a generated behaviour tree of issue 12's size (50 nodes, 20 motions) compiled and verified.
+
+    python bench/bench_behaviour.py [--seeds 3] [--backends explicit,nusmv] [--max 128] [--base 4] [--timeout 300]
+
+Each seed's tree is a root Sequence of five skills built from templates (Fallbacks over "any" conditions,
+a ReactiveSequence that can halt its motion, IfThenElse, RetryUntilSuccessful, Timeout), its 20 motions going to
+targets drawn in the free box above the right tray of examples/pick_and_place (x 1.0-1.4, y 0.2-0.6,
+z 1.0-1.4 m, the region safe.toml proves empty), so the expected verdict is SAFE; one more row per seed moves a
+target onto the middle tray (0.80, 0.70, 0.78), below its rim, so that only the branches reaching it collide
+(UNSAFE). Prints a table (states, compile seconds, verdict, check seconds) and writes
+bench/results/behaviour.csv. Not a timed test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "examples" / "pick_and_place" / "safe.toml"
+RESULTS = ROOT / "bench" / "results"
+#: on the middle tray's floor, inside its rim: reaching it collides
+TRAY = np.array([0.80, 0.70, 0.78])
+
+
+def generated_tree(seed: int, collide: bool = False):
+    """(root BtNode with 50 nodes of which 20 are MoveL, targets {name: (3,)}): the bench's tree."""
+    from voxcegar.core.behaviour.tree import BtNode
+    rng = np.random.default_rng(seed)
+    targets = {"home": np.array([1.2, 0.4, 1.4])}
+    for k in range(8):
+        targets[f"t{k}"] = np.round(rng.uniform([1.0, 0.2, 1.0], [1.4, 0.6, 1.4]), 3)
+    if collide:
+        targets["t7"] = TRAY
+
+    def N(kind, *children, **attrs):
+        return BtNode(kind, kind, dict(attrs), list(children), "", "generated.xml", 1)
+
+    def move():
+        return N("MoveL", target=f"t{int(rng.integers(8))}")
+
+    def cond():
+        return N(str(rng.choice(["IsClear", "IsHumanNear", "HasPart"])))
+
+    def t1():   # 10 nodes, 4 motions: a guarded approach, a retried grasp
+        return N("Sequence", move(), N("Fallback", cond(), move()),
+                 N("RetryUntilSuccessful", N("Sequence", move(), cond()), num_attempts="2"), move())
+
+    def t2():   # 10 nodes, 4 motions: a motion a condition may halt, then its recovery from where it stopped
+        return N("Sequence", N("Fallback", N("ReactiveSequence", cond(), move()), move()),
+                 N("IfThenElse", cond(), move(), move()))
+
+    def t3():   # 9 nodes, 4 motions
+        return N("Sequence", move(), N("ForceSuccess", move()), N("Timeout", move(), msec="500"),
+                 N("Fallback", cond(), move()))
+
+    skills = [t1() if rng.random() < 0.5 else t2() for _ in range(4)] + [t3()]
+    root = N("Sequence", *skills)
+
+    def name(n, prefix, siblings):   # the front end's paths: a [i] suffix where siblings share a name
+        same = [x for x in siblings if x.name == n.name]
+        k = next(i for i, x in enumerate(same) if x is n)
+        n.path = f"{prefix}/{n.name}" if len(same) == 1 else f"{prefix}/{n.name}[{k}]"
+        for c in n.children:
+            name(c, n.path, n.children)
+
+    name(root, "MainTree", [root])
+    return root, targets
+
+
+def problem(graph, grid, radius: float):
+    """The loop's Problem for a compiled graph over ``grid``: what core.loop.prepare builds for segments."""
+    from voxcegar.core.body import SphereBody
+    from voxcegar.core.geometry import Stencil
+    from voxcegar.core.loop import Problem
+    body = SphereBody([((0.0, 0.0, 0.0), radius)])
+    infl = body.inflation(graph.configs, graph.edges(), graph.n_poses)
+    st = Stencil.from_centres(body.centres(graph.configs), body.radii, infl, grid.translate, grid.voxel_size,
+                              grid.resolution, 0.0)
+    return Problem("bench behaviour", grid, graph, st, st.envelope(occupancy=grid.occupancy), body)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--backends", default="explicit,nusmv")
+    ap.add_argument("--max", type=int, default=128)
+    ap.add_argument("--base", type=int, default=4)
+    ap.add_argument("--timeout", type=float, default=300.0)
+    args = ap.parse_args()
+    sys.path.insert(0, str(ROOT / "tests"))
+    sys.path.insert(0, str(ROOT / "bench"))
+    from _common import table
+    from voxcegar.core import plugins
+    from voxcegar.core.behaviour.compile import compile_behaviour
+    from voxcegar.core.environment import load_grid, max_grid
+    from voxcegar.core.loop import run
+    from voxcegar.core.scenario import load_scenario
+    try:
+        from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
+    except ImportError:   # before the front end's spec module exists: the test's copy of the contract
+        from test_behaviour_compile import BehaviourSpec, MotionType  # type: ignore[no-redef]
+
+    scenario = load_scenario(CELL)
+    grid, _ = load_grid(scenario.environment, source=str(CELL))
+    grid, _ = max_grid(grid, args.max, str(CELL))
+    rows = []
+    for seed in range(args.seeds):
+        for collide in (False, True):
+            tree, targets = generated_tree(seed, collide)
+            n_nodes = sum(1 for _ in tree.walk())
+            n_moves = sum(1 for n in tree.walk() if n.kind == "MoveL")
+            spec = BehaviourSpec(tree, {"MoveL": MotionType("target", "linear")},
+                                 {"IsClear": "any", "IsHumanNear": "any", "HasPart": "any"}, targets, "home",
+                                 scenario.step)
+            t0 = time.perf_counter()
+            cb = compile_behaviour(spec)
+            compile_s = time.perf_counter() - t0
+            distinct = len(np.unique(np.round(cb.graph.positions, 9), axis=0))
+            t1 = time.perf_counter()
+            prob = problem(cb.graph, grid, scenario.radius)
+            prepare_s = time.perf_counter() - t1
+            for name in args.backends.split(","):
+                cls = plugins.get_backend(name)
+                ok, why = cls.availability()
+                row = {"seed": seed, "variant": "collide" if collide else "safe", "nodes": n_nodes,
+                       "motions": n_moves, "states": cb.n_states, "positions": distinct,
+                       "edges": sum(len(s) for s in cb.graph.successors), "compile_s": round(compile_s, 2),
+                       "prepare_s": round(prepare_s, 2), "backend": name, "max": args.max, "base": args.base}
+                if not ok:
+                    rows.append({**row, "verdict": "unavailable", "note": why})
+                    continue
+                t2 = time.perf_counter()
+                out = run(prob, cls(), plugins.get_refiner("single")(),
+                          plugins.get_encoding(cls.preferred_encoding)(), args.base, timeout=args.timeout)
+                row.update({"verdict": out.verdict.name, "checks": len(out.iterations),
+                            "check_s": round(sum(it.seconds for it in out.iterations), 2),
+                            "loop_s": round(time.perf_counter() - t2, 2), "note": out.reason or ""})
+                if out.counterexample is not None:
+                    ev = cb.behaviour_of([s["pose"] for s in out.counterexample.steps])
+                    row["note"] = f"run of {out.counterexample.length} poses, {len(ev)} leaf events"
+                rows.append(row)
+                print(" ".join(f"{k}={v}" for k, v in row.items() if v != ""), flush=True)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    fields = ["seed", "variant", "nodes", "motions", "states", "positions", "edges", "compile_s", "prepare_s",
+              "backend", "max", "base", "verdict", "checks", "check_s", "loop_s", "note"]
+    with open(RESULTS / "behaviour.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    print(f"\nCSV: {RESULTS / 'behaviour.csv'}")
+    print(table(rows, f"behaviour trees of 50 nodes and 20 motions at Max {args.max}, Base {args.base}", fields[:-1]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
