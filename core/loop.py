@@ -66,6 +66,8 @@ class Problem:
     warnings: list[str] = field(default_factory=list)
     #: a behaviour tree's compiled model (core.behaviour.compile.CompiledBehaviour): the report names its ticks
     behaviour: Any = None
+    #: and its expanded tree (core.behaviour.tree.BtNode): the report's words say which branch ran
+    behaviour_tree: Any = None
 
     @property
     def envelope(self) -> np.ndarray:
@@ -123,7 +125,9 @@ def prepare(scenario: Scenario, grid: VoxelGrid, deadline: float | None = None, 
     if stencil.exact:
         notes.append(f"{len(stencil.exact)} pose row(s) use the exact sphere test where the sub-voxel one was loose "
                      f"against a SOLID voxel")
-    return Problem(scenario.name, grid, graph, stencil, swept, body, notes, warnings, compiled)
+    spec = getattr(scenario, "behaviour_spec", None)
+    return Problem(scenario.name, grid, graph, stencil, swept, body, notes, warnings, compiled,
+                   None if spec is None else spec.tree)
 
 
 def body_of(scenario: Scenario) -> Body:

@@ -34,6 +34,7 @@ def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: 
             "sphere": cex.sphere,
             "contact": _contact_dict(cex),
         }
+        _behaviour(problem, cex, cex_d)
     return {
         "report_version": REPORT_VERSION,
         "scenario": scenario,
@@ -87,6 +88,31 @@ def _contact_dict(cex: Any) -> dict[str, Any] | None:
             "from_pose": steps[k - 1]["pose"] if k > 0 else steps[k]["pose"], "to_pose": steps[k]["pose"],
             "penetration": round(max(0.0, float(c.penetration)), 9), "distance": round(float(c.distance), 9),
             "sphere": c.sphere, **_arm_contact(c)}
+
+
+def _behaviour(problem: Problem, cex: Any, cex_d: dict[str, Any]) -> None:
+    """A tree's counterexample: ``behaviour`` (the leaves' statuses along the run, tick by tick) and, on the
+    contact, the motion node that moved the robot, how far it had moved it (a tree's motion starts wherever the
+    robot was, not at a fixed segment's start) and the branch in words."""
+    compiled = problem.behaviour
+    if compiled is None:
+        return
+    from .behaviour.explain import branch_words, motion_distance
+    poses = [int(s["pose"]) for s in cex.steps]
+    cex_d["behaviour"] = compiled.behaviour_of(poses)
+    k_d = cex_d.get("contact")
+    if k_d is None:
+        return
+    k = min(cex.contact.step, len(cex.steps) - 1)
+    seg = str(cex.steps[k]["segment"])
+    events = compiled.behaviour_of(poses[: k + 1])
+    # segment names are "<motion node path>(<port>=<target>)"
+    motion = next((e["node"] for e in reversed(events) if seg.startswith(e["node"] + "(")), None)
+    d, j = motion_distance(cex.steps, k, k_d["position"])
+    k_d.update(motion=motion, motion_distance=round(d, 6), motion_from_pose=cex.steps[j]["pose"])
+    if motion is not None and problem.behaviour_tree is not None:
+        target = seg[len(motion) + 1:-1] if seg.endswith(")") else None
+        k_d["branch"] = branch_words(events, problem.behaviour_tree, motion, target)
 
 
 def _arm_contact(c: Any) -> dict[str, Any]:
@@ -174,6 +200,8 @@ def locate_on_segment(graph: Any, refined: Any, contact: dict[str, Any]) -> dict
     contact lies on the sampled step from the segment's pose i to pose j (i == j: at that pose).
     """
     import numpy as np
+    if "motion_distance" in contact:  # a behaviour tree's: located along the run (report._behaviour)
+        return {}
     refined = refined if refined is not None else graph
     n0 = graph.n_poses
     s = graph.segment_names.index(contact["segment"])
@@ -221,16 +249,22 @@ def verdict_text(report: dict[str, Any]) -> str:
     obstacle = repr(k["obstacle"]) if k.get("obstacle") else "the cell"
     verb = (f"comes within the clearance of {_m(report['clearance'])} of {obstacle}" if report.get("clearance")
             else f"touches {obstacle}")
+    if k.get("branch"):  # a behaviour tree: the branch that ran the motion, and how far it had moved
+        return (f"UNSAFE: {k['branch']}; {k['motion_distance']:.3g} m along it {who} {verb}, at "
+                f"[{', '.join(f'{x:.3f}' for x in k['position'])}] m, {_depth(k)}")
     where = f"segment {k['segment']!r}"
     if k.get("segment_distance") is not None:
         i, j = k["segment_pose"]
         at = f"pose {i} of {k['segment_poses']}" if i == j else f"between poses {i} and {j} of {k['segment_poses']}"
         where += f", {k['segment_distance']:.3g} m along it ({at})"
-    # the depth is the contact step's deepest, not at the first contact point (there it is 0 by definition)
-    depth = (f"this step goes {_m(-k['distance'])} into it" if k["distance"] < 0 else
-             f"this step comes within {_m(k['distance'])} of it" if k["distance"] > 0 else "touching")
     return (f"UNSAFE: {who} {verb}: first contact on {where}, at "
-            f"[{', '.join(f'{x:.3f}' for x in k['position'])}] m, {depth}")
+            f"[{', '.join(f'{x:.3f}' for x in k['position'])}] m, {_depth(k)}")
+
+
+def _depth(k: dict[str, Any]) -> str:
+    # the depth is the contact step's deepest, not at the first contact point (there it is 0 by definition)
+    return (f"this step goes {_m(-k['distance'])} into it" if k["distance"] < 0 else
+            f"this step comes within {_m(k['distance'])} of it" if k["distance"] > 0 else "touching")
 
 
 def what_next(report: dict[str, Any]) -> str | None:
@@ -239,6 +273,10 @@ def what_next(report: dict[str, Any]) -> str | None:
     if v == "unsafe":
         k = (report["counterexample"] or {}).get("contact") or {}
         seg = k.get("segment") or report["counterexample"]["segment"]
+        if k.get("motion"):  # a behaviour tree
+            return (f"what next: look at the contact in 3D (--report report.html), then move the target of "
+                    f"{k['motion'].rsplit('/', 1)[-1]!r} ({seg[len(k['motion']) + 1:-1]}) or the pose its motion "
+                    "starts from away from the obstacle (or change the branch), and verify again")
         tip = (f"what next: look at the contact in 3D (--report report.html), then move segment {seg!r} away from "
                f"the obstacle (a waypoint around or above it)"
                + (" or lower the clearance" if report.get("clearance") else "") + ", and verify again")
