@@ -333,7 +333,12 @@ class Sequence(Control):
 
 
 class SequenceWithMemory(Control):
-    """sequence_with_memory_node.cpp: a failure keeps current_child_idx_; halt() keeps it too."""
+    """sequence_with_memory_node.cpp: a failure keeps current_child_idx_; halt() keeps it too.
+
+    A tree built by the factory gives every node the wake-up signal (``Tree::initialize``), so
+    ``requiresWakeUp()`` holds: a child that completes in the tick it starts (IDLE before) ends the tick with
+    RUNNING, and ``tickWhileRunning`` ticks the root again at once; one root tick is one model step. Repeat and
+    RetryUntilSuccessful do the same."""
 
     fields = ("current", "skipped")
 
@@ -347,6 +352,7 @@ class SequenceWithMemory(Control):
             self.skipped = 0
         self.status = RUNNING
         while self.current < n:
+            prev = self.children[self.current].status
             s = self.children[self.current].execute_tick()
             if s == RUNNING:
                 return RUNNING
@@ -356,6 +362,8 @@ class SequenceWithMemory(Control):
                 return FAILURE
             if s == SUCCESS:
                 self.current += 1
+                if prev == IDLE and self.current < n:
+                    return RUNNING   # emitWakeUpSignal(): the next child in the next tick
             elif s == SKIPPED:
                 self.current += 1
                 self.skipped += 1
@@ -798,11 +806,14 @@ class Repeat(Decorator):
         self.status = RUNNING
         while do_loop:
             self.ctx.loop(self.bt)
+            prev = self.child.status
             s = self.child.execute_tick()
             if s == SUCCESS:
                 self.repeat_count += 1
                 do_loop = self.repeat_count < cycles or cycles == -1
                 self.reset_child()
+                if prev == IDLE and do_loop:
+                    return RUNNING   # emitWakeUpSignal(): the next cycle in the next tick
             elif s == FAILURE:
                 self.repeat_count = 0
                 self.reset_child()
@@ -835,6 +846,7 @@ class RetryUntilSuccessful(Decorator):
         self.status = RUNNING
         while do_loop:
             self.ctx.loop(self.bt)
+            prev = self.child.status
             s = self.child.execute_tick()
             if s == SUCCESS:
                 self.try_count = 0
@@ -845,6 +857,8 @@ class RetryUntilSuccessful(Decorator):
                 attempts = self.int_port("num_attempts")   # refreshed: a child may change it
                 do_loop = self.try_count < attempts or attempts == -1
                 self.reset_child()
+                if prev == IDLE and do_loop:
+                    return RUNNING   # emitWakeUpSignal(): the next attempt in the next tick
             elif s == RUNNING:
                 return RUNNING
             elif s == SKIPPED:
@@ -934,7 +948,8 @@ class Delay(Decorator):
 
 class Timeout(Decorator):
     """timeout_node.cpp: the child; if it is still RUNNING when the timer fires (at a later tick, a choice), it
-    is halted and the node returns FAILURE. msec = 0 arms no timer."""
+    is halted and the node returns FAILURE; fired while the child is not RUNNING, the timer is spent. msec = 0
+    arms no timer."""
 
     fields = ("started", "armed")
 
@@ -953,10 +968,11 @@ class Timeout(Decorator):
             self.started = True
             self.status = RUNNING
             self.armed = msec > 0
-        elif self.armed and self.child.status == RUNNING:
-            # the timer thread may have fired since the last tick: it halts the running child
-            if self.ctx.choose(2, f"{self.bt.path}: the timeout expires") == 1:
-                self.armed = False
+        elif self.armed and self.ctx.choose(2, f"{self.bt.path}: the timer fires") == 1:
+            # the timer thread fired since the last tick: it halts the child if it is RUNNING; either way the
+            # timer is spent
+            self.armed = False
+            if self.child.status == RUNNING:
                 child_halted = True
                 self.reset_child()
         if child_halted:
@@ -1053,9 +1069,14 @@ class SetBlackboard(Leaf):
                 raise _error(self.bt, f"value={raw!r} reads the unset entry {src!r}")
             value: Value = self.ctx.bb[src]
         else:
-            value = raw
             old = self.ctx.bb.get(key)
-            if isinstance(old, bool):
+            # a new entry: docs/behaviour.md's typed reading (true/false, a decimal integer, else the string);
+            # an existing one: converted to its type, as BehaviorTree.CPP converts a string into a typed entry
+            value = raw
+            if old is None:
+                text = raw.strip()
+                value = text == "true" if text in ("true", "false") else int(text) if _INT.match(text) else raw
+            elif isinstance(old, bool):
                 if raw.strip().lower() not in ("true", "false"):
                     raise _error(self.bt, f"value={raw!r} into the bool entry {key!r}")
                 value = raw.strip().lower() == "true"
@@ -1282,32 +1303,101 @@ def tick_successors(interp: Interpreter, state: Hashable) -> list[tuple[Tick, Ha
     return list(choice_runs(run))
 
 
+Label = tuple[Any, str | None]     # (the tick's observable, the root's final status or None)
+
+
 @dataclass
 class Lts:
-    """A labelled transition system up to a depth: ``succ[s]`` lists (label, s') where label = (tick, final)."""
+    """A labelled transition system: ``next(s)`` lists (label, s'); a label with a final status ends the run."""
 
     start: Hashable
-    succ: dict[Hashable, list[tuple[tuple[Any, str | None], Hashable]]]
+    next: Callable[[Hashable], list[tuple[Label, Hashable]]]
 
 
-def reference_lts(spec: BehaviourSpec, k: int, max_states: int = 200_000) -> Lts:
-    """The interpreter's executions up to ``k`` ticks as a graph of merged states (breadth first)."""
+def reference_lts(spec: BehaviourSpec) -> Lts:
+    """The interpreter's executions as a graph of merged states, expanded on demand (memoised)."""
     interp = Interpreter(spec)
-    start = interp.state()
-    succ: dict[Hashable, list[tuple[tuple[Any, str | None], Hashable]]] = {}
-    frontier = [start]
+    memo: dict[Hashable, list[tuple[Label, Hashable]]] = {}
+
+    def nxt(s: Hashable) -> list[tuple[Label, Hashable]]:
+        if s not in memo:
+            memo[s] = [((obs, final), t) for obs, t, final in tick_successors(interp, s)]
+        return memo[s]
+
+    return Lts(interp.state(), nxt)
+
+
+def language(lts: Lts, k: int) -> set[Execution]:
+    """Every execution of at most ``k`` ticks: the label sequences from the start, ending at a final label."""
+    out: set[Execution] = set()
+
+    def walk(s: Hashable, ticks: tuple[Any, ...]) -> None:
+        if len(ticks) == k:
+            out.add((ticks, None))
+            return
+        for (obs, final), t in lts.next(s):
+            if final is None:
+                walk(t, ticks + (obs,))
+            else:
+                out.add((ticks + (obs,) if obs is not None else ticks, final))
+
+    walk(lts.start, ())
+    return out
+
+
+def first_difference(a: Lts, b: Lts, k: int) -> str | None:
+    """None if ``a`` and ``b`` have the same executions up to ``k`` ticks, else the shortest difference in
+    words. Breadth first over pairs of state sets (the subset construction), so merged states cost once."""
+    level: list[tuple[frozenset[Hashable], frozenset[Hashable], tuple[Label, ...]]] = [
+        (frozenset([a.start]), frozenset([b.start]), ())]
+    seen: set[tuple[frozenset[Hashable], frozenset[Hashable]]] = set()
     for _ in range(k):
-        nxt = []
-        for s in frontier:
-            if s in succ:
+        nxt_level = []
+        for sa, sb, prefix in level:
+            if (sa, sb) in seen:
                 continue
-            out = []
-            for obs, t, final in tick_successors(interp, s):
-                out.append(((obs, final), t))
-                if final is None and t not in succ:
-                    nxt.append(t)
-            succ[s] = out
-            if len(succ) > max_states:
-                raise AssertionError(f"over {max_states} reference states")
-        frontier = nxt
-    return Lts(start, succ)
+            seen.add((sa, sb))
+            la: dict[Label, set[Hashable]] = {}
+            lb: dict[Label, set[Hashable]] = {}
+            for states, labels, lts in ((sa, la, a), (sb, lb, b)):
+                for s in states:
+                    for label, t in lts.next(s):
+                        labels.setdefault(label, set()).add(t)
+            if la.keys() != lb.keys():
+                only_a = sorted(map(repr, la.keys() - lb.keys()))
+                only_b = sorted(map(repr, lb.keys() - la.keys()))
+                steps = "".join(f"\n  tick {i + 1}: {lab!r}" for i, lab in enumerate(prefix))
+                return (f"after {len(prefix)} ticks:{steps}\n only in the first: {only_a[:4]}"
+                        f"\n only in the second: {only_b[:4]}")
+            for label, ta in la.items():
+                if label[1] is None:
+                    nxt_level.append((frozenset(ta), frozenset(lb[label]), prefix + (label,)))
+        level = nxt_level
+    return None
+
+
+def is_run(lts: Lts, run: list[Label]) -> bool:
+    """Whether the label sequence ``run`` is a path of ``lts`` from its start."""
+    states = {lts.start}
+    for label in run:
+        states = {t for s in states for lab, t in lts.next(s) if lab == label}
+        if not states:
+            return False
+    return True
+
+
+def random_run(spec: BehaviourSpec, rng: np.random.Generator, ticks: int) -> list[Label]:
+    """One random execution of at most ``ticks`` ticks, as labels."""
+    interp = Interpreter(spec)
+    oracle = RandomOracle(rng)
+    out: list[Label] = []
+    for _ in range(ticks):
+        try:
+            obs, _ = interp.tick(oracle)
+        except NeverEnds:
+            out.append((None, "NEVER"))
+            break
+        out.append((obs, interp.done))
+        if interp.done is not None:
+            break
+    return out
