@@ -93,7 +93,6 @@ def main() -> int:
     ap.add_argument("--base", type=int, default=4)
     ap.add_argument("--timeout", type=float, default=300.0)
     args = ap.parse_args()
-    sys.path.insert(0, str(ROOT / "tests"))
     sys.path.insert(0, str(ROOT / "bench"))
     from _common import table
     from voxcegar.core import plugins
@@ -101,10 +100,7 @@ def main() -> int:
     from voxcegar.core.environment import load_grid, max_grid
     from voxcegar.core.loop import run
     from voxcegar.core.scenario import load_scenario
-    try:
-        from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
-    except ImportError:   # before the front end's spec module exists: the test's copy of the contract
-        from test_behaviour_compile import BehaviourSpec, MotionType  # type: ignore[no-redef]
+    from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
 
     scenario = load_scenario(CELL)
     grid, _ = load_grid(scenario.environment, source=str(CELL))

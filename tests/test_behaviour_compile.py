@@ -6,36 +6,13 @@ graph below is the hand execution of the tree, tick by tick, not the compiler's 
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
 
 from voxcegar.core.behaviour.compile import CompiledBehaviour, compile_behaviour
+from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
 from voxcegar.core.behaviour.tree import BehaviourError, BtNode
 from voxcegar.core.motion import sample_polyline
-
-try:  # H1's spec module; until it lands, the contract's two dataclasses
-    from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
-except ImportError:  # pragma: no cover - only before core/behaviour/spec.py exists
-    @dataclass
-    class MotionType:  # type: ignore[no-redef]
-        port: str
-        path: str
-
-    @dataclass
-    class BehaviourSpec:  # type: ignore[no-redef]
-        tree: BtNode
-        motions: dict
-        outcomes: dict
-        targets: dict
-        start: str
-        step: float
-        motion_failure: str = "never"
-        sample: Callable | None = None
-        point: Callable | None = None
-
 
 TARGETS = {"home": [0.0, 0.0, 0.0], "A": [0.03, 0.0, 0.0], "B": [0.03, 0.02, 0.0], "C": [0.0, 0.02, 0.0]}
 
