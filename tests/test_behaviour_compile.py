@@ -331,3 +331,16 @@ def test_an_arm_moves_in_joint_space_and_reports_tool_points():
     g = cb.graph
     assert np.allclose(g.joints, [[0, 0], [0.01, 0], [0.02, 0], [0.03, 0], [0.03, 0]], atol=1e-12)
     assert np.allclose(g.positions, point(g.joints))
+
+
+def test_minimizing_merges_states_with_one_future_and_keeps_every_execution():
+    # a 2-child IfThenElse whose condition fails keeps that FAILURE status (BT.CPP does not reset it), so the
+    # motion after it runs in two product states per pose that differ only there: 1 + 2 * 3 + 1 raw states
+    tree = N("Fallback", N("IfThenElse", N("C"), N("AlwaysFailure")), N("MoveL", target="A"))
+    raw = compile_behaviour(spec(tree, {"C": "any"}))
+    small = compile_behaviour(spec(tree, {"C": "any"}), minimize=True)
+    assert raw.n_states == 8
+    # merged: start, 3 poses, done; the two first ticks into the merged first pose keep their events (one alias)
+    assert small.n_states == 6
+    assert executions(small, 10) == executions(raw, 10)
+    assert len(executions(raw, 10)) == 2

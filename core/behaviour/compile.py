@@ -860,77 +860,141 @@ def _case_equal(a: str, b: str) -> bool:
         return False
 
 
-def compile_behaviour(spec: BehaviourSpec, *, max_states: int = MAX_POSES) -> CompiledBehaviour:
+def compile_behaviour(spec: BehaviourSpec, *, max_states: int = MAX_POSES,
+                      minimize: bool = False) -> CompiledBehaviour:
     """Every reachable (tree memory, blackboard, pose) state of ``spec.tree``, one pose graph node each.
 
-    BehaviourError (file:line of the node) for: two motions moving in one tick (under a Parallel), a motion
-    target that names no target, a reachable read of an unset entry, a node outside the subset, more than
-    ``max_states`` states."""
+    ``minimize``: merge states with the same future (same position, and ticks with the same events into merged
+    states: the bisimulation quotient, :func:`_quotient`); the executions, the observable of docs/behaviour.md,
+    stay the same, with fewer poses to check. BehaviourError (file:line of the node) for: two motions moving in
+    one tick (under a Parallel), a motion target that names no target, a reachable read of an unset entry, a node
+    outside the subset, more than ``max_states`` states."""
     import time
     t0 = time.perf_counter()
     cc = _Compiler(spec)
+    lts = _explore(cc, spec, max_states)
+    if minimize:
+        lts = _quotient(lts)
+    graph, ticks, finished = _materialize(cc, spec, lts, max_states)
+    return CompiledBehaviour(graph, ticks, finished, graph.n_poses, time.perf_counter() - t0)
+
+
+@dataclass
+class _Lts:
+    """The explored states: position id, segment, final status (None: running) and the ticks out of each,
+    (events key, events, next state), each distinct pair once."""
+
+    pos: list[int]
+    seg: list[int]
+    final: list[str | None]
+    trans: list[list[tuple[tuple, list[dict], int]]]
+
+
+def _explore(cc: _Compiler, spec: BehaviourSpec, max_states: int) -> _Lts:
+    """Depth first over the states reachable from the start by ticks of the root."""
     n_nodes = len(cc.nodes)
     start = _Ctx([IDLE] * n_nodes, [None] * n_nodes, {}, cc.target_pos[spec.start])
 
     def key_of(c: _Ctx, status: str) -> tuple:
-        if status in (SUCCESS, FAILURE, SKIPPED):
+        if status in (SUCCESS, FAILURE, SKIPPED):   # the execution ends: only the pose and status remain
             return ("done", status, c.pos)
         return ("run", tuple(c.st), tuple(c.mem), _bb_key(c.bb), c.pos)
 
+    lts = _Lts([start.pos], [0], [None], [[]])
     ids: dict[tuple, int] = {key_of(start, RUNNING): 0}
-    ctxs: list[_Ctx | None] = [start]
-    pos_of: list[int] = [start.pos]
-    seg_of: list[int] = [0]
-    finished: dict[int, str] = {}
-    succ: list[list[int]] = [[]]
-    ticks: dict[tuple[int, int], list[dict]] = {}
-    alias_of: dict[int, int] = {}                 # alias node -> the state it copies
-    aliases: dict[tuple, int] = {}
-    root = 0
+    ctxs: dict[int, _Ctx] = {0: start}
     frontier = [0]
-
-    def new_node(pos: int, seg: int) -> int:
-        if len(pos_of) >= max_states:
-            raise BehaviourError(spec.tree.file, spec.tree.line,
-                                 f"the tree has more than {max_states} reachable states; simplify it or raise "
-                                 f"the limit")
-        pos_of.append(pos)
-        seg_of.append(seg)
-        succ.append([])
-        ctxs.append(None)
-        return len(pos_of) - 1
-
     while frontier:
         u = frontier.pop()
-        cu = ctxs[u]
-        assert cu is not None
-        ctxs[u] = None
-        seen: dict[tuple, list] = {}
-        for status, c in cc.execute(root, cu.copy()):
+        seen: set[tuple] = set()
+        for status, c in cc.execute(0, ctxs.pop(u)):
             k = key_of(c, status)
-            evs = c.events
-            evkey = tuple((e["node"], e["status"]) for e in evs)
-            if seen.get(k) is not None and evkey in seen[k]:
-                continue
-            seen.setdefault(k, []).append(evkey)
-            seg = c.segment if c.segment >= 0 else seg_of[u]
+            evkey = tuple((e["node"], e["status"]) for e in c.events)
             v = ids.get(k)
             if v is None:
-                v = ids[k] = new_node(c.pos, seg)
-                if status in (SUCCESS, FAILURE, SKIPPED):
-                    finished[v] = status
-                    succ[v].append(v)
-                    ticks[(v, v)] = []
-                else:
-                    c.events, c.mover, c.segment = [], -1, -1
-                    ctxs[v] = c
+                if len(lts.pos) >= max_states:
+                    raise BehaviourError(spec.tree.file, spec.tree.line,
+                                         f"the tree has more than {max_states} reachable states; simplify it or "
+                                         f"raise the limit")
+                v = ids[k] = len(lts.pos)
+                lts.pos.append(c.pos)
+                lts.seg.append(c.segment if c.segment >= 0 else lts.seg[u])
+                lts.final.append(status if status in (SUCCESS, FAILURE, SKIPPED) else None)
+                lts.trans.append([])
+                if lts.final[v] is None:
+                    ctxs[v] = _Ctx(c.st, c.mem, c.bb, c.pos)
                     frontier.append(v)
-            if (u, v) in ticks:   # another tick to the same state: a copy of it keeps this tick's events
-                akey = (k, evkey)
-                a = aliases.get(akey)
+            if (evkey, v) not in seen:
+                seen.add((evkey, v))
+                lts.trans[u].append((evkey, c.events, v))
+    return lts
+
+
+def _quotient(lts: _Lts) -> _Lts:
+    """The coarsest partition of the states that keeps position, final status and the ticks (events, block)
+    out of each state: partition refinement until no block splits. One state per block represents it."""
+    block = _renumber([(p, f) for p, f in zip(lts.pos, lts.final, strict=True)])
+    while True:
+        sig = [(block[u], frozenset((e, block[v]) for e, _, v in lts.trans[u])) for u in range(len(lts.pos))]
+        new = _renumber(sig)
+        if max(new) == max(block):
+            break
+        block = new
+    rep: dict[int, int] = {}
+    for u, b in enumerate(block):
+        rep.setdefault(b, u)
+    order = sorted(rep, key=lambda b: rep[b])          # the start's block (state 0) stays 0
+    num = {b: i for i, b in enumerate(order)}
+    out = _Lts([], [], [], [])
+    for b in order:
+        u = rep[b]
+        out.pos.append(lts.pos[u])
+        out.seg.append(lts.seg[u])
+        out.final.append(lts.final[u])
+        seen: set[tuple] = set()
+        out.trans.append([])
+        for e, evs, v in lts.trans[u]:
+            if (e, num[block[v]]) not in seen:
+                seen.add((e, num[block[v]]))
+                out.trans[-1].append((e, evs, num[block[v]]))
+    return out
+
+
+def _renumber(keys: list) -> list[int]:
+    ids: dict[Any, int] = {}
+    return [ids.setdefault(k, len(ids)) for k in keys]
+
+
+def _materialize(cc: _Compiler, spec: BehaviourSpec, lts: _Lts, max_states: int
+                 ) -> tuple[PoseGraph, dict[tuple[int, int], list[dict]], dict[int, str]]:
+    """The pose graph of ``lts``: a node per state; a tick into a state already entered from the same state by
+    another tick goes to a copy of it (an alias: same position, same ticks out), so each (u, v) is one tick."""
+    pos, seg = list(lts.pos), list(lts.seg)
+    n = len(pos)
+    succ: list[list[int]] = [[] for _ in range(n)]
+    ticks: dict[tuple[int, int], list[dict]] = {}
+    finished: dict[int, str] = {}
+    aliases: dict[tuple, int] = {}
+    alias_of: dict[int, int] = {}
+    for u in range(n):
+        f = lts.final[u]
+        if f is not None:
+            finished[u] = f
+            succ[u].append(u)
+            ticks[(u, u)] = []
+        for e, evs, v in lts.trans[u]:
+            if (u, v) in ticks:
+                a = aliases.get((v, e))
                 if a is None:
-                    a = aliases[akey] = new_node(c.pos, seg)
+                    if len(pos) >= max_states:
+                        raise BehaviourError(spec.tree.file, spec.tree.line,
+                                             f"the tree has more than {max_states} reachable states; simplify it "
+                                             f"or raise the limit")
+                    a = aliases[(v, e)] = len(pos)
                     alias_of[a] = v
+                    pos.append(pos[v])
+                    seg.append(seg[v])
+                    succ.append([])
                 v = a
             ticks[(u, v)] = evs
             succ[u].append(v)
@@ -943,12 +1007,12 @@ def compile_behaviour(spec: BehaviourSpec, *, max_states: int = MAX_POSES) -> Co
             succ[a] = list(succ[v])
             for w in succ[v]:
                 ticks[(a, w)] = ticks[(v, w)]
-    configs = np.asarray([cc.cfg[p] for p in pos_of], dtype=float)
+    configs = np.asarray([cc.cfg[p] for p in pos], dtype=float)
+    seg_of = np.asarray(seg, dtype=np.int64)
+    successors = [tuple(s) for s in succ]
     if spec.point is not None:
-        graph = PoseGraph(np.asarray(spec.point(configs), dtype=float), np.asarray(seg_of, dtype=np.int64),
-                          list(cc.segments), [tuple(s) for s in succ], 0, configs)
+        graph = PoseGraph(np.asarray(spec.point(configs), dtype=float), seg_of, list(cc.segments), successors, 0,
+                          configs)
     else:
-        graph = PoseGraph(configs, np.asarray(seg_of, dtype=np.int64), list(cc.segments),
-                          [tuple(s) for s in succ], 0)
-    return CompiledBehaviour(graph, ticks, finished, len(pos_of), time.perf_counter() - t0)
-
+        graph = PoseGraph(configs, seg_of, list(cc.segments), successors, 0)
+    return graph, ticks, finished
