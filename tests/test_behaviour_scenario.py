@@ -1,0 +1,177 @@
+"""Tree scenarios ([behaviour] tree, [behaviour.motions], [behaviour.outcomes], [targets]): what the keys become,
+and one-line errors naming the scenario file and key (ScenarioError) or the XML file and line (BehaviourError)."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from core.behaviour.spec import BehaviourSpec, MotionType
+from core.behaviour.tree import BehaviourError
+from core.errors import InputError
+from core.scenario import ScenarioError, load_scenario
+
+XML = """\
+<root BTCPP_format="4" main_tree_to_execute="Main">
+  <BehaviorTree ID="Main">
+    <Sequence>
+      <MoveL target="a"/>
+      <Fallback>
+        <IsClear/>
+        <MoveL name="detour" target="{via}"/>
+      </Fallback>
+      <MoveL target="b"/>
+    </Sequence>
+  </BehaviorTree>
+  <BehaviorTree ID="Other">
+    <MoveL target="b"/>
+  </BehaviorTree>
+</root>
+"""
+
+TOML = """\
+name = "tree"
+[environment]
+boxes = [{min = [0.0, 0.0, 0.0], max = [0.2, 0.2, 0.2], name = "block"}]
+bounds = {min = [0.0, 0.0, 0.0], size = 1.6}
+resolution = 16
+[robot]
+radius = 0.04
+[motion]
+step = 0.1
+[behaviour]
+tree = "task.xml"
+start = "a"
+[behaviour.motions]
+MoveL = { port = "target", path = "linear" }
+[behaviour.outcomes]
+IsClear = "any"
+[targets]
+a = [0.8, 0.8, 0.8]
+b = [1.2, 0.8, 0.8]
+"""
+
+
+def scenario(tmp_path, toml=TOML, xml=XML, replace=()):
+    for old, new in replace:
+        assert old in toml or old in xml, old
+        toml, xml = toml.replace(old, new), xml.replace(old, new)
+    (tmp_path / "task.xml").write_text(xml)
+    f = tmp_path / "s.toml"
+    f.write_text(textwrap.dedent(toml))
+    return f
+
+
+def test_keys_become_the_spec(tmp_path):
+    s = load_scenario(scenario(tmp_path, replace=[('target="{via}"', 'target="b"')]))
+    spec = s.behaviour_spec
+    assert isinstance(spec, BehaviourSpec)
+    assert spec.motions == {"MoveL": MotionType("target", "linear")}
+    assert spec.outcomes == {"IsClear": "any"}
+    assert spec.start == "a" and spec.step == 0.1 and spec.motion_failure == "never"
+    assert set(spec.targets) == {"a", "b"}
+    np.testing.assert_array_equal(spec.targets["b"], [1.2, 0.8, 0.8])
+    assert spec.tree.path == "Main/Sequence"  # main_tree_to_execute
+    assert spec.sample is None and spec.point is None  # the gripper: straight lines
+    # the scenario carries the compiled tree; there are no segments
+    assert s.behaviour is not None and s.segments == [] and s.start == "a"
+    g = s.behaviour.graph
+    # the robot starts at a; it reaches b (the detour also goes to b here), 0.4 m at a 0.1 m step
+    np.testing.assert_allclose(g.positions[g.start], [0.8, 0.8, 0.8])
+    assert any(np.allclose(p, [1.2, 0.8, 0.8]) for p in g.positions)
+    assert g.max_spacing() <= 0.1 + 1e-12
+
+
+def test_main_and_motion_failure(tmp_path):
+    s = load_scenario(scenario(tmp_path, replace=[('start = "a"', 'start = "a"\nmain = "Other"\n'
+                                                   'motion_failure = "anywhere"')]))
+    assert s.behaviour_spec.tree.path == "Other/MoveL"
+    assert s.behaviour_spec.motion_failure == "anywhere"
+
+
+def test_the_segment_form_is_unchanged(tmp_path):
+    f = tmp_path / "seg.toml"
+    f.write_text(TOML.split("[behaviour]")[0] + '[[motion.segment]]\nname = "s"\nwaypoints = [[0.8, 0.8, 0.8], '
+                 '[1.2, 0.8, 0.8]]\n[behaviour]\nstart = "s"\nnext = {}\n')
+    s = load_scenario(f)
+    assert s.behaviour is None and [x.name for x in s.segments] == ["s"]
+
+
+@pytest.mark.parametrize("replace, key, message", [
+    ([('tree = "task.xml"', 'tree = "nope.xml"')], "behaviour.tree = 'nope.xml'", "no such file"),
+    ([('tree = "task.xml"', 'tree = 3')], "behaviour.tree = 3", "must be a string"),
+    ([('start = "a"', 'start = "c"')], "behaviour.start = 'c'", "names no target (targets: a, b)"),
+    ([('start = "a"\n', '')], "behaviour.start", "missing (required)"),
+    ([('start = "a"', 'start = "a"\nnext = {}')], "behaviour.next = {}", "unknown key"),
+    ([('start = "a"', 'start = "a"\nmotion_failure = "sometimes"')], "behaviour.motion_failure = 'sometimes'",
+     "must be one of never, anywhere"),
+    ([('path = "linear"', 'path = "curved"')], "behaviour.motions.MoveL.path = 'curved'",
+     "must be one of linear, joint"),
+    ([('path = "linear"', 'path = "joint"')], "behaviour.motions.MoveL.path = 'joint'", "needs an arm"),
+    ([('{ port = "target", path = "linear" }', '{ path = "linear" }')], "behaviour.motions.MoveL.port",
+     "missing (required)"),
+    ([('{ port = "target", path = "linear" }', '{ port = "target", speed = 1 }')],
+     "behaviour.motions.MoveL.speed = 1", "unknown key"),
+    ([('IsClear = "any"', 'IsClear = "maybe"')], "behaviour.outcomes.IsClear = 'maybe'",
+     "must be one of success, failure, any"),
+    ([('IsClear = "any"', 'IsClear = true')], "behaviour.outcomes.IsClear = True", "must be a string"),
+    ([('IsClear = "any"', 'IsClear = "any"\nMoveL = "success"')], "behaviour.outcomes.MoveL = 'success'",
+     "also in [behaviour.motions]"),
+    ([('IsClear = "any"', 'IsClear = "any"\nSequence = "success"')], "behaviour.outcomes.Sequence = 'success'",
+     "is a built-in node"),
+    ([('b = [1.2, 0.8, 0.8]', 'b = [1.2, 0.8]')], "targets.b = [1.2, 0.8]", "needs 3 coordinates"),
+    ([('b = [1.2, 0.8, 0.8]', 'b = {joints = [0.0, 1.0]}')], "targets.b = {'joints': [0.0, 1.0]}",
+     "joint targets need an arm"),
+    ([('b = [1.2, 0.8, 0.8]', 'b = [1.2, 0.8, nan]')], "targets.b[2] = nan", "must be finite"),
+    ([('[targets]\na = [0.8, 0.8, 0.8]\nb = [1.2, 0.8, 0.8]\n', '')], "targets", "missing (required"),
+    ([('step = 0.1', 'step = 0.1\n[[motion.segment]]\nname = "s"\nwaypoints = [[0, 0, 0], [1, 1, 1]]')],
+     "motion.segment", "not used with [behaviour] tree"),
+    ([('step = 0.1\n', '')], "motion.step", "missing (required)"),
+])
+def test_scenario_errors_name_file_key_and_value(tmp_path, replace, key, message):
+    f = scenario(tmp_path, replace=replace)
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(f)
+    text = str(e.value)
+    assert text.startswith(f"{f}: {key}"), text
+    assert message in text and "\n" not in text
+
+
+def test_targets_without_a_tree(tmp_path):
+    f = tmp_path / "seg.toml"
+    f.write_text(TOML.split("[behaviour]")[0] + '[[motion.segment]]\nname = "s"\nwaypoints = [[0.8, 0.8, 0.8], '
+                 '[1.2, 0.8, 0.8]]\n[targets]\na = [0.8, 0.8, 0.8]\n')
+    with pytest.raises(ScenarioError, match=r"seg.toml: targets = .*targets are for a behaviour tree"):
+        load_scenario(f)
+
+
+@pytest.mark.parametrize("replace, line, message", [
+    # IsClear listed nowhere: the XML file and the node's line
+    ([('IsClear = "any"', 'Other = "any"')], 6, "node type 'IsClear' (Main/Sequence/Fallback/IsClear) is neither "
+     "built in nor listed in [behaviour.motions] or [behaviour.outcomes]"),
+    ([('<MoveL target="b"/>\n    </Sequence>', '<MoveL/>\n    </Sequence>')], 9,
+     "MoveL 'Main/Sequence/MoveL[2]' needs the port 'target'"),
+    ([('BTCPP_format="4"', 'BTCPP_format="3"')], 1, "needs BTCPP_format=\"4\""),
+    # the compiler's: a target that names no target, a read of an unset entry (via is never set)
+    ([('target="a"', 'target="nowhere"')], 4, "nowhere"),
+    ([], 7, "via"),
+])
+def test_tree_errors_name_the_xml_file_and_line(tmp_path, replace, line, message):
+    f = scenario(tmp_path, replace=replace)
+    with pytest.raises(BehaviourError) as e:
+        load_scenario(f)
+    assert isinstance(e.value, InputError)  # exit 3
+    text = str(e.value)
+    assert text.startswith(f"{tmp_path / 'task.xml'}:{line}: "), text
+    assert message in text and "\n" not in text
+
+
+def test_cli_exit_code_3_one_line(tmp_path):
+    from conftest import cli
+    f = scenario(tmp_path, replace=[('IsClear = "any"', 'Other = "any"')])
+    r = cli("verify", str(f))
+    assert r.returncode == 3
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "task.xml:6:" in lines[0] and "Traceback" not in r.stderr
