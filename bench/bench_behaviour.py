@@ -1,20 +1,23 @@
 """Bench: a generated behaviour tree of issue 12's size (50 nodes, 20 motions) compiled and verified.
 
     python bench/bench_behaviour.py [--seeds 3] [--backends explicit,nusmv] [--max 128] [--base 4] [--timeout 300]
+                                    [--minimize both|yes|no]
 
 Each seed's tree is a root Sequence of five skills built from templates (Fallbacks over "any" conditions,
 a ReactiveSequence that can halt its motion, IfThenElse, RetryUntilSuccessful, Timeout), its 20 motions going to
 targets drawn in the free box above the right tray of examples/pick_and_place (x 1.0-1.4, y 0.2-0.6,
 z 1.0-1.4 m, the region safe.toml proves empty), so the expected verdict is SAFE; one more row per seed moves a
 target onto the middle tray (0.80, 0.70, 0.78), below its rim, so that only the branches reaching it collide
-(UNSAFE). Prints a table (states, compile seconds, verdict, check seconds) and writes
-bench/results/behaviour.csv. Not a timed test.
+(UNSAFE). Each tree is compiled as it is and minimized (compile_behaviour(minimize=True), the bisimulation
+quotient). Prints a table (states, compile seconds, verdict, check seconds) and writes
+bench/results/behaviour.csv (with the 1-minute load average per row: the cores are shared). Not a timed test.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from pathlib import Path
@@ -92,6 +95,7 @@ def main() -> int:
     ap.add_argument("--max", type=int, default=128)
     ap.add_argument("--base", type=int, default=4)
     ap.add_argument("--timeout", type=float, default=300.0)
+    ap.add_argument("--minimize", choices=["both", "yes", "no"], default="both")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT / "bench"))
     from _common import table
@@ -106,45 +110,47 @@ def main() -> int:
     grid, _ = load_grid(scenario.environment, source=str(CELL))
     grid, _ = max_grid(grid, args.max, str(CELL))
     rows = []
-    for seed in range(args.seeds):
-        for collide in (False, True):
-            tree, targets = generated_tree(seed, collide)
-            n_nodes = sum(1 for _ in tree.walk())
-            n_moves = sum(1 for n in tree.walk() if n.kind == "MoveL")
-            spec = BehaviourSpec(tree, {"MoveL": MotionType("target", "linear")},
-                                 {"IsClear": "any", "IsHumanNear": "any", "HasPart": "any"}, targets, "home",
-                                 scenario.step)
-            t0 = time.perf_counter()
-            cb = compile_behaviour(spec)
-            compile_s = time.perf_counter() - t0
-            distinct = len(np.unique(np.round(cb.graph.positions, 9), axis=0))
-            t1 = time.perf_counter()
-            prob = problem(cb.graph, grid, scenario.radius)
-            prepare_s = time.perf_counter() - t1
-            for name in args.backends.split(","):
-                cls = plugins.get_backend(name)
-                ok, why = cls.availability()
-                row = {"seed": seed, "variant": "collide" if collide else "safe", "nodes": n_nodes,
-                       "motions": n_moves, "states": cb.n_states, "positions": distinct,
-                       "edges": sum(len(s) for s in cb.graph.successors), "compile_s": round(compile_s, 2),
-                       "prepare_s": round(prepare_s, 2), "backend": name, "max": args.max, "base": args.base}
-                if not ok:
-                    rows.append({**row, "verdict": "unavailable", "note": why})
-                    continue
-                t2 = time.perf_counter()
-                out = run(prob, cls(), plugins.get_refiner("single")(),
-                          plugins.get_encoding(cls.preferred_encoding)(), args.base, timeout=args.timeout)
-                row.update({"verdict": out.verdict.name, "checks": len(out.iterations),
-                            "check_s": round(sum(it.seconds for it in out.iterations), 2),
-                            "loop_s": round(time.perf_counter() - t2, 2), "note": out.reason or ""})
-                if out.counterexample is not None:
-                    ev = cb.behaviour_of([s["pose"] for s in out.counterexample.steps])
-                    row["note"] = f"run of {out.counterexample.length} poses, {len(ev)} leaf events"
-                rows.append(row)
-                print(" ".join(f"{k}={v}" for k, v in row.items() if v != ""), flush=True)
+    minimize = {"both": (False, True), "yes": (True,), "no": (False,)}[args.minimize]
+    runs = [(seed, collide, m) for seed in range(args.seeds) for collide in (False, True) for m in minimize]
+    for seed, collide, mini in runs:
+        tree, targets = generated_tree(seed, collide)
+        n_nodes = sum(1 for _ in tree.walk())
+        n_moves = sum(1 for n in tree.walk() if n.kind == "MoveL")
+        spec = BehaviourSpec(tree, {"MoveL": MotionType("target", "linear")},
+                             {"IsClear": "any", "IsHumanNear": "any", "HasPart": "any"}, targets, "home",
+                             scenario.step)
+        t0 = time.perf_counter()
+        cb = compile_behaviour(spec, minimize=mini)
+        compile_s = time.perf_counter() - t0
+        distinct = len(np.unique(np.round(cb.graph.positions, 9), axis=0))
+        t1 = time.perf_counter()
+        prob = problem(cb.graph, grid, scenario.radius)
+        prepare_s = time.perf_counter() - t1
+        for name in args.backends.split(","):
+            cls = plugins.get_backend(name)
+            ok, why = cls.availability()
+            row = {"seed": seed, "variant": "collide" if collide else "safe", "minimized": mini, "nodes": n_nodes,
+                   "motions": n_moves, "states": cb.n_states, "positions": distinct,
+                   "edges": sum(len(s) for s in cb.graph.successors), "compile_s": round(compile_s, 2),
+                   "prepare_s": round(prepare_s, 2), "backend": name, "max": args.max, "base": args.base}
+            if not ok:
+                rows.append({**row, "verdict": "unavailable", "note": why})
+                continue
+            t2 = time.perf_counter()
+            out = run(prob, cls(), plugins.get_refiner("single")(),
+                      plugins.get_encoding(cls.preferred_encoding)(), args.base, timeout=args.timeout)
+            row.update({"verdict": out.verdict.name, "checks": len(out.iterations),
+                        "check_s": round(sum(it.seconds for it in out.iterations), 2),
+                        "loop_s": round(time.perf_counter() - t2, 2), "load": round(os.getloadavg()[0], 1),
+                        "note": out.reason or ""})
+            if out.counterexample is not None:
+                ev = cb.behaviour_of([s["pose"] for s in out.counterexample.steps])
+                row["note"] = f"run of {out.counterexample.length} poses, {len(ev)} leaf events"
+            rows.append(row)
+            print(" ".join(f"{k}={v}" for k, v in row.items() if v != ""), flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    fields = ["seed", "variant", "nodes", "motions", "states", "positions", "edges", "compile_s", "prepare_s",
-              "backend", "max", "base", "verdict", "checks", "check_s", "loop_s", "note"]
+    fields = ["seed", "variant", "minimized", "nodes", "motions", "states", "positions", "edges", "compile_s", "prepare_s",
+              "backend", "max", "base", "verdict", "checks", "check_s", "loop_s", "load", "note"]
     with open(RESULTS / "behaviour.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
