@@ -86,16 +86,30 @@ class RandomCase:
             (folder / name).write_text(text)
         return folder / "main.xml"
 
-    def spec(self, folder: Path) -> BehaviourSpec:
-        """Write the files into ``folder`` and load them through the front end (core.behaviour.xml)."""
+    def spec(self, folder: Path, arm: bool = False) -> BehaviourSpec:
+        """Write the files into ``folder`` and load them through the front end (core.behaviour.xml).
+
+        arm: the targets' first two coordinates are the joint angles (radians) of a planar two-link arm
+        (:func:`planar_arm`), the motions joint-space paths at ``step`` radians, positions its tool point."""
         from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
         from voxcegar.core.behaviour.xml import load_tree
+        from voxcegar.core.motion import sample_polyline
 
         tree = load_tree(self.write(folder))
-        return BehaviourSpec(tree=tree, motions={k: MotionType(p, m) for k, (p, m) in self.motions.items()},
-                             outcomes=dict(self.outcomes),
-                             targets={k: np.array(v, dtype=float) for k, v in self.targets.items()},
-                             start=self.start, step=self.step, motion_failure=self.motion_failure)
+        motions = {k: MotionType(p, "joint" if arm else m) for k, (p, m) in self.motions.items()}
+        targets = {k: np.array(v[:2] if arm else v, dtype=float) for k, v in self.targets.items()}
+        step = self.step
+        return BehaviourSpec(tree=tree, motions=motions, outcomes=dict(self.outcomes), targets=targets,
+                             start=self.start, step=step, motion_failure=self.motion_failure,
+                             sample=(lambda w: sample_polyline(w, step)) if arm else None,
+                             point=planar_arm if arm else None)
+
+
+def planar_arm(q: np.ndarray) -> np.ndarray:
+    """(n, 2) joint angles, radians -> (n, 3) tool points, metres, of links 0.5 m and 0.4 m in the z = 0 plane."""
+    q = np.asarray(q, dtype=float)
+    a, b = q[:, 0], q[:, 0] + q[:, 1]
+    return np.stack([0.5 * np.cos(a) + 0.4 * np.cos(b), 0.5 * np.sin(a) + 0.4 * np.sin(b), np.zeros(len(q))], axis=1)
 
 
 class _Gen:
@@ -197,7 +211,7 @@ class _Gen:
             el.attrs["then_skip"] = self.pick(("true", "false"))
         elif kind == "Precondition":
             el.attrs["if"] = self.condition(names)
-            el.attrs["else"] = self.pick(("FAILURE", "SUCCESS", "SKIPPED"))
+            el.attrs["else"] = self.pick(("FAILURE", "SUCCESS", "SKIPPED", "RUNNING"))
         return el
 
     def control(self, depth: int, names: frozenset[str], motion: bool) -> El:

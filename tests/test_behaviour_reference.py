@@ -414,6 +414,14 @@ def test_random_trees(seed, tmp_path):
     cross_check(seed, k=10, depth=4, max_nodes=22, runs=3, ticks=120, tmp_path=tmp_path)
 
 
+@pytest.mark.parametrize("seed", range(300, 340))
+def test_random_trees_on_an_arm(seed, tmp_path):
+    # the same trees on a planar two-link arm: joint-space paths (spec.sample), tool points (spec.point)
+    case = bt_random.random_case(seed, depth=4, max_nodes=22)
+    spec = case.spec(tmp_path, arm=True)
+    assert agrees(spec, 10) is None
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("block", range(20))
 def test_random_trees_sweep(block, tmp_path):
