@@ -1182,6 +1182,20 @@ class Motion(StatefulAction):
         self.path, self.done = (), 0
 
 
+class SequenceWithMemoryResetOnHalt(SequenceWithMemory):
+    """NOT BehaviorTree.CPP: a SequenceWithMemory whose halt() resets its index (the behaviour before commit
+    f3a6c429). Only for :data:`VARIANTS`, to tell a known deviation of the compiler from a new one."""
+
+    def halt(self) -> None:
+        self.current, self.skipped = 0, 0
+        super().halt()
+
+
+#: named deviations from BehaviorTree.CPP the interpreter can be asked to make (node type -> class)
+VARIANTS: dict[str, dict[str, type[Node]]] = {
+    "swm-halt-resets": {"SequenceWithMemory": SequenceWithMemoryResetOnHalt},
+}
+
 _BUILTIN: dict[str, type[Node]] = {
     "Sequence": Sequence, "SequenceWithMemory": SequenceWithMemory, "ReactiveSequence": ReactiveSequence,
     "Fallback": Fallback, "ReactiveFallback": ReactiveFallback, "IfThenElse": IfThenElse,
@@ -1206,8 +1220,9 @@ class Interpreter:
     """One execution of ``spec.tree``: ``tick(oracle)`` as ``Tree::tickRoot`` once; ``state()`` / ``restore()``
     save and restore everything the future depends on (every node's fields, the blackboard, the pose)."""
 
-    def __init__(self, spec: BehaviourSpec) -> None:
+    def __init__(self, spec: BehaviourSpec, variant: str | None = None) -> None:
         self.spec = spec
+        self.classes = {**_BUILTIN, **(VARIANTS[variant] if variant else {})}
         start = np.asarray(spec.targets[spec.start], dtype=float)
         self.ctx = Ctx(spec, {}, start)
         self.nodes: list[Node] = []
@@ -1217,7 +1232,7 @@ class Interpreter:
     def _build(self, bt: BtNode) -> Node:
         children = [self._build(c) for c in bt.children]
         spec = self.spec
-        cls = _BUILTIN.get(bt.kind)
+        cls = self.classes.get(bt.kind)
         if cls is None:
             cls = Motion if bt.kind in spec.motions else Outcome if bt.kind in spec.outcomes else None
         if cls is None:
@@ -1314,9 +1329,10 @@ class Lts:
     next: Callable[[Hashable], list[tuple[Label, Hashable]]]
 
 
-def reference_lts(spec: BehaviourSpec) -> Lts:
-    """The interpreter's executions as a graph of merged states, expanded on demand (memoised)."""
-    interp = Interpreter(spec)
+def reference_lts(spec: BehaviourSpec, variant: str | None = None) -> Lts:
+    """The interpreter's executions as a graph of merged states, expanded on demand (memoised).
+    variant: a name in :data:`VARIANTS` (a known deviation from BehaviorTree.CPP), or None."""
+    interp = Interpreter(spec, variant)
     memo: dict[Hashable, list[tuple[Label, Hashable]]] = {}
 
     def nxt(s: Hashable) -> list[tuple[Label, Hashable]]:
@@ -1401,3 +1417,22 @@ def random_run(spec: BehaviourSpec, rng: np.random.Generator, ticks: int) -> lis
         if interp.done is not None:
             break
     return out
+
+
+def first_error(spec: BehaviourSpec, k: int) -> BehaviourError | None:
+    """The BehaviourError an execution of at most ``k`` ticks raises (breadth first over merged states), or
+    None if none does."""
+    lts = reference_lts(spec)
+    level, seen = [lts.start], {lts.start}
+    try:
+        for _ in range(k):
+            nxt = []
+            for s in level:
+                for (_, final), t in lts.next(s):
+                    if final is None and t not in seen:
+                        seen.add(t)
+                        nxt.append(t)
+            level = nxt
+    except BehaviourError as e:
+        return e
+    return None

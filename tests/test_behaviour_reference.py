@@ -386,8 +386,12 @@ def _folder(seed: int) -> Path:
 
 # -- random trees: the cross-check ------------------------------------------------------------------------------
 
-#: seeds whose tree meets a known compiler deviation, with it
+#: seeds of test_random_trees whose tree meets a known compiler deviation, with it
 KNOWN = {197: "SequenceWithMemory halted and resumed: the compiler resets its index (see the xfail above)"}
+
+
+class KnownDeviation(AssertionError):
+    """The model differs from BehaviorTree.CPP, but agrees with the interpreter made to deviate the known way."""
 
 
 def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks: int, tmp_path: Path) -> None:
@@ -398,17 +402,27 @@ def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks:
     except BehaviourError as e:
         if "reachable states" in str(e):
             pytest.skip(f"seed {seed}: {e}")
-        raise
+        if "two motions" not in str(e):
+            raise
+        # a moving Parallel that finishes in the tick it moved, then another motion: both must refuse the tree
+        err = R.first_error(spec, 40)
+        assert err is not None and "two motions" in str(err), f"seed {seed}: only the compiler refuses: {e}"
+        return
     model, ref = model_lts(compiled), R.reference_lts(spec)
     diff = R.first_difference(ref, model, k)
-    assert diff is None, f"seed {seed}:\n{diff}\n{case.files['main.xml']}"
+    if diff is not None:
+        for variant in R.VARIANTS:
+            if R.first_difference(R.reference_lts(spec, variant), model, k) is None:
+                raise KnownDeviation(f"seed {seed}: the model is the interpreter with {variant!r}")
+        raise AssertionError(f"seed {seed}:\n{diff}\n{case.files}")
     rng = np.random.default_rng(seed)
     for _ in range(runs):
         r = R.random_run(spec, rng, ticks)
         assert R.is_run(model, r), f"seed {seed}: a random run of {len(r)} ticks is no path of the model"
 
 
-@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason=KNOWN[s]))
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.xfail(strict=True, raises=KnownDeviation,
+                                                                          reason=KNOWN[s]))
                                   if s in KNOWN else s for s in range(300)])
 def test_random_trees(seed, tmp_path):
     cross_check(seed, k=10, depth=4, max_nodes=22, runs=3, ticks=120, tmp_path=tmp_path)
@@ -425,15 +439,16 @@ def test_random_trees_on_an_arm(seed, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("block", range(20))
 def test_random_trees_sweep(block, tmp_path):
-    # 2,000 bigger trees, 12 ticks deep; differences are collected per block (known ones excepted)
+    # 2,000 bigger trees, 12 ticks deep; new differences are collected per block (the known deviation is
+    # tested by the strict xfails above)
     bad = []
     for seed in range(10_000 + 100 * block, 10_000 + 100 * (block + 1)):
         folder = tmp_path / str(seed)
         folder.mkdir()
         try:
             cross_check(seed, k=12, depth=5, max_nodes=30, runs=2, ticks=200, tmp_path=folder)
-        except pytest.skip.Exception:
+        except (pytest.skip.Exception, KnownDeviation):
             continue
         except AssertionError as e:
-            bad.append(str(e).splitlines()[0] + " " + str(e)[:2000])
+            bad.append(str(e)[-3000:])
     assert not bad, "\n".join(bad)
