@@ -66,7 +66,7 @@ def summary(rep: dict[str, Any] | None) -> dict[str, Any]:
         return {}
     cex = rep.get("counterexample") or {}
     contact = cex.get("contact") or {}
-    return {"checks": len(rep.get("iterations", [])), "refinements": rep.get("refinements", ""),
+    return {"encoding": rep.get("encoding", ""), "checks": len(rep.get("iterations", [])), "refinements": rep.get("refinements", ""),
             "motion_ref": rep.get("motion_refinements", ""), "poses": rep.get("poses", ""),
             "length": cex.get("length", ""), "contact_pose": contact.get("from_pose", ""),
             "loop_s": round(rep["seconds"], 2) if "seconds" in rep else "",

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "ur5_cell"
 RESULTS = ROOT / "bench" / "results"
 
-COLS = ["scenario", "backend", "max", "spheres", "poses", "verdict", "length", "contact_pose", "link", "checks",
+COLS = ["scenario", "backend", "encoding", "max", "spheres", "poses", "verdict", "length", "contact_pose", "link", "checks",
         "refinements", "cover_ref", "motion_ref", "loop_s", "total_s", "wall_s", "peak_mb", "load", "agree", "note"]
 
 

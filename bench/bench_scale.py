@@ -1,7 +1,8 @@
 """Issue 9's scale targets: the paper's cell at Max 128, 512 and 1024, direct against workflow, end to end.
 
     python bench/bench_scale.py [--sizes 128,512,1024] [--backends explicit,nusmv,bmc] [--solver-sizes 128,512]
-                                [--scenarios collision,near_miss] [--timeout 600] [--no-fcl] [--cache DIR]
+                                [--scenarios collision,near_miss] [--timeout 600] [--no-fcl] [--fcl-margins 0,0.1]
+                                [--cache DIR] [--out CSV] [--append]
 
 The cells are rebuilt from examples/pick_and_place/make_cell.py's boxes at each size as binvox files in
 --cache (default ~/.cache/voxcegar/bench/; nothing large goes into the repository), with the example's
@@ -9,9 +10,9 @@ scenarios pointed at them. Every run is `voxcegar verify` in its own process (pe
 explicit direct (--base = --max) and workflow (--base 4) at every size, the other backends' workflow at
 --solver-sizes. `agree` compares each workflow run with the direct explicit run at that size (verdict, the
 counterexample's poses, contact and voxel). The peer row: python-fcl checking the same sampled poses against
-the SOLID voxels within reach of them (z-runs of voxels as boxes in a DynamicAABBTree), build and check timed
-apart; `ratio` is voxcegar's explicit workflow wall time over FCL's build + check. Writes
-bench/results/scale.csv (the FCL rows too, mode "fcl").
+the SOLID voxels within reach of them (z-runs of voxels as boxes in a DynamicAABBTree), and within reach plus
+0.1 m (a scene as the HTML report draws it), build and check timed apart; `ratio` is voxcegar's explicit
+workflow wall time over FCL's build + check. Writes bench/results/scale.csv (the FCL rows too, mode "fcl").
 """
 
 from __future__ import annotations
@@ -38,9 +39,9 @@ RESULTS = ROOT / "bench" / "results"
 #: scenario -> mounting plate top (make_cell.main's two cells)
 PLATES = {"collision": 0.790, "near_miss": 0.8265}
 
-COLS = ["scenario", "max", "mode", "backend", "base", "verdict", "length", "contact_pose", "checks",
+COLS = ["scenario", "max", "mode", "backend", "encoding", "base", "verdict", "length", "contact_pose", "checks",
         "refinements", "poses", "loop_s", "total_s", "wall_s", "peak_mb", "load", "agree", "note"]
-FCL_COLS = ["scenario", "max", "poses", "near_voxels", "boxes", "load_s", "build_s", "check_s", "hit_poses",
+FCL_COLS = ["scenario", "max", "fcl_margin", "poses", "near_voxels", "boxes", "load_s", "build_s", "check_s", "hit_poses",
             "first_hit", "peak_mb", "voxcegar_s", "ratio"]
 
 
@@ -68,8 +69,9 @@ def make_cell(scenario: str, n: int, cache: Path) -> Path:
     return toml
 
 
-def fcl_row(scenario: Path) -> dict:
-    """python-fcl on the scenario's sampled poses (in this process; run by --fcl-row in a fresh one)."""
+def fcl_row(scenario: Path, margin: float) -> dict:
+    """python-fcl on the scenario's sampled poses against the SOLID voxels within a sphere's reach plus
+    ``margin`` metres of some pose (in this process; run by --fcl-row in a fresh one)."""
     import fcl
 
     from voxcegar.core.environment import load_grid
@@ -83,14 +85,15 @@ def fcl_row(scenario: Path) -> dict:
                              **body_sampling(body, s.step))
     centres = body.centres(graph.configs)                          # (S, P, 3)
     reach = body.radii + float(getattr(s, "clearance", 0.0))      # (S,)
+    near = reach + margin
     t0 = time.perf_counter()
     grid, _ = load_grid(s.environment, source=str(scenario))
     occ, t, vs = grid.occupancy, np.asarray(grid.translate, float), float(grid.voxel_size)
     t1 = time.perf_counter()
     # build: the SOLID voxels whose cube meets some pose's sphere's bounding cube, as z-runs, into the tree
     n = occ.shape[0]
-    lo = np.clip(np.floor((centres - reach[:, None, None] - t) / vs).astype(int), 0, n - 1).reshape(-1, 3)
-    hi = np.clip(np.floor((centres + reach[:, None, None] - t) / vs).astype(int), 0, n - 1).reshape(-1, 3)
+    lo = np.clip(np.floor((centres - near[:, None, None] - t) / vs).astype(int), 0, n - 1).reshape(-1, 3)
+    hi = np.clip(np.floor((centres + near[:, None, None] - t) / vs).astype(int), 0, n - 1).reshape(-1, 3)
     b0, b1 = lo.min(axis=0), hi.max(axis=0) + 1
     mask = np.zeros(tuple(b1 - b0), dtype=bool)
     for a, b in zip(lo - b0, hi - b0 + 1, strict=True):
@@ -129,10 +132,10 @@ def fcl_row(scenario: Path) -> dict:
             "first_hit": first, "peak_mb": round(peak, 1)}
 
 
-def run_fcl(scenario: Path, timeout: float) -> dict:
+def run_fcl(scenario: Path, margin: float, timeout: float) -> dict:
     try:
-        p = subprocess.run([sys.executable, __file__, "--fcl-row", str(scenario)], capture_output=True, text=True,
-                           timeout=timeout, stdin=subprocess.DEVNULL)
+        p = subprocess.run([sys.executable, __file__, "--fcl-row", str(scenario), "--fcl-margin", str(margin)],
+                           capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired:
         return {"note": "timeout"}
     if p.returncode != 0:
@@ -161,10 +164,13 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "voxcegar" / "bench")
     ap.add_argument("--out", type=Path, default=RESULTS / "scale.csv")
     ap.add_argument("--append", action="store_true", help="add rows to --out (run the sizes in several goes)")
+    ap.add_argument("--fcl-margins", default="0,0.1",
+                    help="metres beyond a sphere's reach from which FCL gets the SOLID voxels (one row each)")
     ap.add_argument("--fcl-row", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--fcl-margin", type=float, default=0.0, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.fcl_row:
-        print(json.dumps(fcl_row(args.fcl_row)))
+        print(json.dumps(fcl_row(args.fcl_row, args.fcl_margin)))
         return
     sizes = [int(v) for v in args.sizes.split(",")]
     backends = args.backends.split(",")
@@ -199,9 +205,9 @@ def main() -> None:
                 fh.flush()
                 print(line(row, COLS, COLS), flush=True)
             if not args.no_fcl:
-                for n in sizes:
+                for n, margin in ((n, float(m)) for n in sizes for m in args.fcl_margins.split(",")):
                     f = {"scenario": scen, "max": n, "mode": "fcl", "backend": "python-fcl", "commit": head,
-                         **run_fcl(make_cell(scen, n, args.cache), args.timeout)}
+                         "fcl_margin": margin, **run_fcl(make_cell(scen, n, args.cache), margin, args.timeout)}
                     wf = next((r for r in rows if r["scenario"] == scen and r["max"] == n
                                and r["mode"] == "workflow" and r["backend"] == "explicit"), None)
                     if wf and wf["verdict"] in ("safe", "unsafe") and "build_s" in f:
