@@ -321,6 +321,61 @@ def test_subtree_ports(tmp_path):
     assert agrees(spec, 12) is None
 
 
+def test_run_once_remembers_and_on_halted_runs(tmp_path):
+    # RunOnce then_skip=false under Repeat 3: IsClear S once (tick 1); the next cycles return the remembered
+    # SUCCESS without ticking the child (no events), one per tick by the Repeat's wake-up
+    spec = spec_of(tmp_path, """<Repeat num_cycles="3">
+  <RunOnce then_skip="false"><IsClear/></RunOnce>
+</Repeat>""")
+    check(run(spec, [0]), [([("MainTree/Repeat/RunOnce/IsClear", S)], (0, 0, 0)), ([], (0, 0, 0)),
+                           ([], (0, 0, 0))], S)
+    check(run(spec, [1]), [([("MainTree/Repeat/RunOnce/IsClear", F)], (0, 0, 0))], F)
+    assert agrees(spec, 6) is None
+    # _onHalted runs when the ReactiveSequence halts the RUNNING motion, not when it never started
+    spec = spec_of(tmp_path, """<Sequence>
+  <Script code="n := 0"/>
+  <Fallback>
+    <ReactiveSequence>
+      <IsClear/>
+      <MoveL target="a" _onHalted="n := 5"/>
+    </ReactiveSequence>
+    <ScriptCondition code="n == 5"/>
+  </Fallback>
+</Sequence>""")
+    p, r = "MainTree/Sequence", "MainTree/Sequence/Fallback/ReactiveSequence"
+    check(run(spec, [0, 1]), [
+        ([(f"{p}/Script", S), (f"{r}/IsClear", S), (f"{r}/MoveL", RUN)], (0.1, 0, 0)),
+        ([(f"{r}/IsClear", F), (f"{p}/Fallback/ScriptCondition", S)], (0.1, 0, 0)),
+    ], S)
+    check(run(spec, [1]), [([(f"{p}/Script", S), (f"{r}/IsClear", F), (f"{p}/Fallback/ScriptCondition", F)],
+                            (0, 0, 0))], F)
+    assert agrees(spec, 8) is None
+
+
+def test_parallel_counts_skipped_children_with_a_negative_threshold(tmp_path):
+    # success_count -1: all 2 children; the skipped one counts towards it in each tick it is skipped, so the
+    # Parallel succeeds in the tick the motion does
+    spec = spec_of(tmp_path, '<Parallel><MoveL target="a"/><AlwaysSuccess _skipIf="true"/></Parallel>')
+    m, a = "MainTree/Parallel/MoveL", "MainTree/Parallel/AlwaysSuccess"
+    check(run(spec, []), [([(m, RUN), (a, SKIP)], (0.1, 0, 0)), ([(m, RUN), (a, SKIP)], (0.2, 0, 0)),
+                          ([(m, RUN), (a, SKIP)], (0.3, 0, 0)), ([(m, S), (a, SKIP)], (0.3, 0, 0))], S)
+    assert agrees(spec, 6) is None
+
+
+def test_delay_waits_a_nondeterministic_number_of_ticks(tmp_path):
+    # the first tick starts the timer (RUNNING, no event); from the second the timer may have expired, then
+    # the child runs every tick
+    spec = spec_of(tmp_path, '<Delay delay_msec="100"><MoveL target="a"/></Delay>')
+    m = "MainTree/Delay/MoveL"
+    got = {tuple((ev, tuple(round(x, 9) for x in p)) for ev, p in ticks) for ticks, _ in R.executions(spec, 3)}
+    assert got == {
+        (((), (0.0, 0.0, 0.0)), ((), (0.0, 0.0, 0.0)), ((), (0.0, 0.0, 0.0))),
+        (((), (0.0, 0.0, 0.0)), ((), (0.0, 0.0, 0.0)), (((m, RUN),), (0.1, 0.0, 0.0))),
+        (((), (0.0, 0.0, 0.0)), (((m, RUN),), (0.1, 0.0, 0.0)), (((m, RUN),), (0.2, 0.0, 0.0))),
+    }
+    assert agrees(spec, 8) is None
+
+
 SWM_HALT = """<RetryUntilSuccessful num_attempts="3">
   <ReactiveSequence>
     <IsClear/>
