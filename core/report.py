@@ -252,6 +252,9 @@ def verdict_text(report: dict[str, Any]) -> str:
     if k.get("branch"):  # a behaviour tree: the branch that ran the motion, and how far it had moved
         return (f"UNSAFE: {k['branch']}; {k['motion_distance']:.3g} m along it {who} {verb}, at "
                 f"[{', '.join(f'{x:.3f}' for x in k['position'])}] m, {_depth(k)}")
+    if "motion_distance" in k and k.get("motion") is None:  # a tree's robot before any motion: the start pose
+        return (f"UNSAFE: {who} {verb} at the start pose, at [{', '.join(f'{x:.3f}' for x in k['position'])}] m, "
+                f"{_depth(k)}")
     where = f"segment {k['segment']!r}"
     if k.get("segment_distance") is not None:
         i, j = k["segment_pose"]
@@ -273,6 +276,9 @@ def what_next(report: dict[str, Any]) -> str | None:
     if v == "unsafe":
         k = (report["counterexample"] or {}).get("contact") or {}
         seg = k.get("segment") or report["counterexample"]["segment"]
+        if "motion_distance" in k and not k.get("motion"):  # a behaviour tree, at its start pose
+            return ("what next: look at the contact in 3D (--report report.html), then move the start target "
+                    "([behaviour] start) away from the obstacle, and verify again")
         if k.get("motion"):  # a behaviour tree
             return (f"what next: look at the contact in 3D (--report report.html), then move the target of "
                     f"{k['motion'].rsplit('/', 1)[-1]!r} ({seg[len(k['motion']) + 1:-1]}) or the pose its motion "
