@@ -32,11 +32,15 @@ INIT = "n := 0; flag := false; goal := 'a'; mode := 1"
 #: scripts that change the blackboard, with the names they use; ints stay in their small ranges
 SCRIPTS = (("n := n < 2 ? n + 1 : 0", {"n"}), ("flag := !flag", {"flag"}), ("goal := 'b'", {"goal"}),
            ("goal := flag ? 'c' : 'a'", {"goal", "flag"}), ("mode := mode < 3 ? mode + 1 : 1", {"mode"}),
-           ("flag := n == 1", {"flag", "n"}), ("n := 0", {"n"}), ("goal := 'home'", {"goal"}))
+           ("flag := n == 1", {"flag", "n"}), ("n := 0", {"n"}), ("goal := 'home'", {"goal"}),
+           ("@n := @n < 2 ? @n + 1 : 0", {"@n"}), ("@flag := !@flag", {"@flag"}))
 #: boolean conditions, with the names they read
 CONDITIONS = (("flag", {"flag"}), ("n < 2", {"n"}), ("n == 1", {"n"}), ("!flag && n != 2", {"flag", "n"}),
-              ("goal == 'a'", {"goal"}), ("mode == 2", {"mode"}), ("goal != 'b' || flag", {"goal", "flag"}))
-ALL_VARS = frozenset({"n", "flag", "goal", "mode"})
+              ("goal == 'a'", {"goal"}), ("mode == 2", {"mode"}), ("goal != 'b' || flag", {"goal", "flag"}),
+              ("@flag", {"@flag"}), ("@n == 1 || goal == 'c'", {"@n", "goal"}))
+#: ``@x``: the root blackboard's x, from any SubTree
+ROOT_VARS = frozenset({"@n", "@flag"})
+ALL_VARS = frozenset({"n", "flag", "goal", "mode"}) | ROOT_VARS
 
 CONTROLS = ("Sequence", "SequenceWithMemory", "ReactiveSequence", "Fallback", "ReactiveFallback",
             "IfThenElse", "WhileDoElse", "Parallel", "ParallelAll", "Switch2", "Switch3")
@@ -161,7 +165,7 @@ class _Gen:
                 return El("AlwaysSuccess")
             el = El("SetBlackboard", {"output_key": "goal", "value": self.pick(tuple(TARGETS))})
         elif kind == "Sleep":
-            el = El("Sleep", {"msec": "100"})
+            el = El("Sleep", {"msec": self.pick(("100", "100", "0"))})
         elif kind == "SubTree":
             return self.subtree_call(names, motion)
         else:
@@ -200,13 +204,13 @@ class _Gen:
         child = self.node(depth - 1, names, motion)
         el = El(kind, {}, [child])
         if kind == "Repeat":
-            el.attrs["num_cycles"] = str(self.pick((1, 2, 3, -1)))
+            el.attrs["num_cycles"] = str(self.pick((1, 2, 3, -1, 0)))
         elif kind == "RetryUntilSuccessful":
-            el.attrs["num_attempts"] = str(self.pick((1, 2, 3, -1)))
+            el.attrs["num_attempts"] = str(self.pick((1, 2, 3, -1, 0)))
         elif kind == "Delay":
             el.attrs["delay_msec"] = "100"
         elif kind == "Timeout":
-            el.attrs["msec"] = "100"
+            el.attrs["msec"] = self.pick(("100", "100", "0"))   # 0: no timer
         elif kind == "RunOnce":
             el.attrs["then_skip"] = self.pick(("true", "false"))
         elif kind == "Precondition":
@@ -263,7 +267,7 @@ def random_case(seed: int, depth: int = 3, max_nodes: int = 14) -> RandomCase:
         sid = f"Sub{i + 1}"
         ports = frozenset({"goal"} | ({"flag"} if gen.p(0.5) else set()))
         # a subtree's body uses its ports only (any other name would be its own unset entry)
-        body = gen.node(2, ports, top=True)
+        body = gen.node(2, ports | ROOT_VARS, top=True)
         gen._moves[sid] = body.moves()
         sub_xml.append(_tree_xml(sid, body))
         gen.subtrees.append((sid, ports))

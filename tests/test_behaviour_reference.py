@@ -441,10 +441,6 @@ def _folder(seed: int) -> Path:
 
 # -- random trees: the cross-check ------------------------------------------------------------------------------
 
-#: seeds of test_random_trees whose tree meets a known compiler deviation, with it
-KNOWN = {197: "SequenceWithMemory halted and resumed: the compiler resets its index (see the xfail above)"}
-
-
 class KnownDeviation(AssertionError):
     """The model differs from BehaviorTree.CPP, but agrees with the interpreter made to deviate the known way."""
 
@@ -476,11 +472,12 @@ def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks:
         assert R.is_run(model, r), f"seed {seed}: a random run of {len(r)} ticks is no path of the model"
 
 
-@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.xfail(strict=True, raises=KnownDeviation,
-                                                                          reason=KNOWN[s]))
-                                  if s in KNOWN else s for s in range(300)])
+@pytest.mark.parametrize("seed", range(300))
 def test_random_trees(seed, tmp_path):
-    cross_check(seed, k=10, depth=4, max_nodes=22, runs=3, ticks=120, tmp_path=tmp_path)
+    try:
+        cross_check(seed, k=10, depth=4, max_nodes=22, runs=3, ticks=120, tmp_path=tmp_path)
+    except KnownDeviation as e:   # the strict xfail above stands for it
+        pytest.xfail(str(e))
 
 
 @pytest.mark.parametrize("seed", range(300, 340))
