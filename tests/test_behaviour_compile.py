@@ -344,3 +344,66 @@ def test_minimizing_merges_states_with_one_future_and_keeps_every_execution():
     assert small.n_states == 6
     assert executions(small, 10) == executions(raw, 10)
     assert len(executions(raw, 10)) == 2
+
+
+XML = """<?xml version="1.0"?>
+<root BTCPP_format="4" main_tree_to_execute="Main">
+  <BehaviorTree ID="Main">
+    <Fallback>
+      <{guard} name="guarded">
+        <IsClear/>
+        <MoveL name="go" target="far"/>
+      </{guard}>
+      <MoveL name="retreat" target="rest"/>
+    </Fallback>
+  </BehaviorTree>
+</root>
+"""
+
+CELL = """
+[environment]
+boxes = [{{min = [0.47, 0.68, 0.45], max = [0.53, 0.72, 0.55], name = "post"}}]
+bounds = {{min = [0.0, 0.0, 0.0], size = 1.0}}
+resolution = 64
+[robot]
+radius = 0.02
+[motion]
+step = 0.05
+[behaviour]
+tree = "task.xml"
+start = "home"
+[behaviour.motions]
+MoveL = {{ port = "target", path = "linear" }}
+[behaviour.outcomes]
+IsClear = "any"
+[targets]
+home = [0.2, 0.5, 0.5]
+far = [0.8, 0.5, 0.5]
+rest = [0.5, 0.9, 0.5]
+"""
+
+
+@pytest.mark.parametrize("guard, verdict", [("Sequence", "safe"), ("ReactiveSequence", "unsafe")])
+def test_through_the_scenario_only_an_interrupted_motion_retreats_into_the_post(tmp_path, guard, verdict):
+    # the retreat to rest = (0.5, 0.9) from (x0, 0.5) crosses y = 0.7 at x = (x0 + 0.5) / 2: from home (0.2) or
+    # far (0.8) it passes 0.108 m from the post's corner, from a stop near x0 = 0.5 it goes through the post.
+    # A Sequence checks IsClear once (the retreat starts at home); a ReactiveSequence every tick (from any pose).
+    from voxcegar.core import plugins
+    from voxcegar.core.loop import load_problem, run
+    (tmp_path / "task.xml").write_text(XML.format(guard=guard))
+    (tmp_path / "cell.toml").write_text(CELL.format())
+    problem = load_problem(tmp_path / "cell.toml", None)
+    cls = plugins.get_backend("explicit")
+    out = run(problem, cls(), plugins.get_refiner("single")(), plugins.get_encoding(cls.preferred_encoding)(), 4)
+    assert out.verdict.value == verdict
+    if verdict == "unsafe":
+        assert problem.behaviour is not None
+        ev = problem.behaviour.behaviour_of([s["pose"] for s in out.counterexample.steps])
+        stop = next(e for e in ev if e["status"] == "FAILURE")
+        assert stop["node"] == "Main/Fallback/guarded/IsClear"
+        x0 = float(problem.graph.positions[stop["pose"]][0])
+        assert 0.4 - 1e-9 <= x0 <= 0.6 + 1e-9   # the motion was stopped near the middle
+        assert ev[-1]["node"] == "Main/Fallback/retreat"
+        # the post's SOLID voxels start at y = 43 / 64 = 0.671875 (a voxel meeting the box is SOLID): the 2 cm
+        # sphere's centre touches them no earlier than 0.651875
+        assert 0.651875 - 1e-6 <= out.contact.position[1] <= 0.6875
