@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import require_backend
 from voxcegar.core.behaviour.compile import CompiledBehaviour, compile_behaviour
 from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
 from voxcegar.core.behaviour.tree import BehaviourError, BtNode
@@ -383,8 +384,9 @@ rest = [0.5, 0.9, 0.5]
 """
 
 
+@pytest.mark.parametrize("backend", ["explicit", "nusmv"])
 @pytest.mark.parametrize("guard, verdict", [("Sequence", "safe"), ("ReactiveSequence", "unsafe")])
-def test_through_the_scenario_only_an_interrupted_motion_retreats_into_the_post(tmp_path, guard, verdict):
+def test_through_the_scenario_only_an_interrupted_motion_retreats_into_the_post(tmp_path, guard, verdict, backend):
     # the retreat to rest = (0.5, 0.9) from (x0, 0.5) crosses y = 0.7 at x = (x0 + 0.5) / 2: from home (0.2) or
     # far (0.8) it passes 0.108 m from the post's corner, from a stop near x0 = 0.5 it goes through the post.
     # A Sequence checks IsClear once (the retreat starts at home); a ReactiveSequence every tick (from any pose).
@@ -393,7 +395,7 @@ def test_through_the_scenario_only_an_interrupted_motion_retreats_into_the_post(
     (tmp_path / "task.xml").write_text(XML.format(guard=guard))
     (tmp_path / "cell.toml").write_text(CELL.format())
     problem = load_problem(tmp_path / "cell.toml", None)
-    cls = plugins.get_backend("explicit")
+    cls = require_backend(backend)
     out = run(problem, cls(), plugins.get_refiner("single")(), plugins.get_encoding(cls.preferred_encoding)(), 4)
     assert out.verdict.value == verdict
     if verdict == "unsafe":
