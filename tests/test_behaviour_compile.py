@@ -409,3 +409,26 @@ def test_through_the_scenario_only_an_interrupted_motion_retreats_into_the_post(
         # the post's SOLID voxels start at y = 43 / 64 = 0.671875 (a voxel meeting the box is SOLID): the 2 cm
         # sphere's centre touches them no earlier than 0.651875
         assert 0.651875 - 1e-6 <= out.contact.position[1] <= 0.6875
+
+
+def test_a_halted_sequence_with_memory_resumes_at_the_child_it_was_running():
+    # BT.CPP's SequenceWithMemory::halt() is ControlNode::halt() only (commit f3a6c429): the index survives.
+    # IsClear fails while MoveL b runs: the retry starts again in the same tick (the ReactiveSequence was RUNNING,
+    # no wake-up), IsClear succeeds, and b restarts from where the robot stopped, not a
+    tree = N("RetryUntilSuccessful", N("ReactiveSequence", N("IsClear"),
+                                       N("SequenceWithMemory", N("MoveL", name="a", target="A"),
+                                         N("MoveL", name="b", target="B"))), num_attempts="2")
+    cb = compile_behaviour(spec(tree, {"IsClear": "any"}))
+    r = "Main/RetryUntilSuccessful/ReactiveSequence"
+    ok, bad, a, b = (f"{r}/IsClear", "SUCCESS"), (f"{r}/IsClear", "FAILURE"), f"{r}/SequenceWithMemory/a", \
+        f"{r}/SequenceWithMemory/b"
+    want = ((((ok, (a, "RUNNING")), (0.01, 0.0, 0.0)), ((ok, (a, "RUNNING")), (0.02, 0.0, 0.0)),
+             ((ok, (a, "RUNNING")), (0.03, 0.0, 0.0)), ((ok, (a, "SUCCESS"), (b, "RUNNING")), (0.03, 0.01, 0.0)),
+             ((bad, ok, (b, "RUNNING")), (0.03, 0.02, 0.0)), ((ok, (b, "SUCCESS")), (0.03, 0.02, 0.0)),
+             ("SUCCESS",)))
+    runs = executions(cb, 10)
+    assert want in runs
+    # never does a run back to a once b has started
+    for run in runs:
+        started = [i for i, t in enumerate(run[:-1]) if (b, "RUNNING") in t[0]]
+        assert not started or all((a, "RUNNING") not in t[0] for t in run[started[0]:-1])

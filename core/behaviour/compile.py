@@ -316,7 +316,9 @@ class _Compiler:
         kind = self.nodes[i].kind
         if kind in CONTROLS or kind in DECORATORS:
             self.reset_children(i, c)
-            if kind not in ("RunOnce", "Precondition"):  # these two keep their memory over a halt (BT.CPP)
+            # BT.CPP's halt() of these resets nothing of their own: SequenceWithMemory keeps its index
+            # (ControlNode::halt only, since f3a6c429), RunOnce and Precondition have no halt()
+            if kind not in ("SequenceWithMemory", "RunOnce", "Precondition"):
                 c.mem[i] = None
         else:
             c.mem[i] = None   # a motion's path is forgotten, the robot stays; a Sleep's timer cancelled
