@@ -8,10 +8,11 @@ import textwrap
 import numpy as np
 import pytest
 
-from core.behaviour.spec import BehaviourSpec, MotionType
-from core.behaviour.tree import BehaviourError
-from core.errors import InputError
-from core.scenario import ScenarioError, load_scenario
+from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
+from voxcegar.core.behaviour.tree import BehaviourError
+from voxcegar.core.errors import InputError
+from voxcegar.core.scenario import ScenarioError, load_scenario
+from voxcegar.core.result import Verdict
 
 XML = """\
 <root BTCPP_format="4" main_tree_to_execute="Main">
@@ -175,3 +176,96 @@ def test_cli_exit_code_3_one_line(tmp_path):
     assert r.returncode == 3
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert len(lines) == 1 and "task.xml:6:" in lines[0] and "Traceback" not in r.stderr
+
+
+ARM_XML = """\
+<root BTCPP_format="4">
+  <BehaviorTree ID="Main">
+    <Sequence>
+      <MoveJ target="pick_above"/>
+      <MoveJ target="pick"/>
+      <MoveJ target="pick_above"/>
+    </Sequence>
+  </BehaviorTree>
+</root>
+"""
+UR5 = "examples/ur5_cell"
+JOINTS = {"home": [-0.31714, -1.78975, 2.35988, -2.14092, -1.5708, 0.0],
+          "pick_above": [-0.24499, -1.06862, 1.57249, -2.07467, -1.5708, 0.0],
+          "pick": [-0.24499, -0.94105, 1.64987, -2.27962, -1.5708, 0.0]}
+
+
+def arm_scenario(tmp_path, motion_form):
+    from conftest import EXAMPLES
+    head = textwrap.dedent(f"""\
+        name = "ur5"
+        [environment]
+        binvox = "{EXAMPLES / 'pick_and_place' / 'cell.binvox'}"
+        [robot]
+        urdf = "{EXAMPLES / 'ur5_cell' / 'ur5.urdf'}"
+        mount = {{ translate = [0.8, 1.35, 0.79], rotate = [0.0, 0.0, -1.5708] }}
+        ignore_links = ["base_link"]
+        [motion]
+        step = 0.01
+        """)
+    (tmp_path / "task.xml").write_text(ARM_XML)
+    f = tmp_path / f"{motion_form}.toml"
+    if motion_form == "tree":
+        body = ('[behaviour]\ntree = "task.xml"\nstart = "home"\n[behaviour.motions]\nMoveJ = { port = "target" }\n'
+                "[targets]\n" + "".join(f"{k} = {{ joints = {v} }}\n" for k, v in JOINTS.items()))
+    else:
+        w = [JOINTS[k] for k in ("home", "pick_above", "pick", "pick_above")]
+        body = f'[[motion.segment]]\nname = "cycle"\njoints = {w}\n'
+    f.write_text(head + body)
+    return f
+
+
+def test_an_arm_tree_moves_in_joint_space(tmp_path):
+    from conftest import need
+    need("yourdfpy")
+    s = load_scenario(arm_scenario(tmp_path, "tree"))
+    spec = s.behaviour_spec
+    assert spec.motions["MoveJ"].path == "joint"  # the default for an arm
+    assert spec.sample is not None and spec.point is not None
+    g = s.behaviour.graph
+    assert g.joints is not None and g.joints.shape[1] == 6
+    np.testing.assert_allclose(g.joints[g.start], JOINTS["home"])
+    assert any(np.allclose(q, JOINTS["pick"]) for q in g.joints)
+
+
+@pytest.mark.parametrize("replace, key, message", [
+    ([("home = { joints = ", "home = "), ("0.0] }\npick_above", "0.0]\npick_above")], "targets.home",
+     "an arm's target is {joints = [...]}"),
+    ([('MoveJ = { port = "target" }', 'MoveJ = { port = "target", path = "linear" }')],
+     "behaviour.motions.MoveJ.path = 'linear'", "inverse kinematics"),
+    ([("pick = { joints = [-0.24499, -0.94105, 1.64987, -2.27962, -1.5708, 0.0] }",
+       "pick = { joints = [0.0, 0.0] }")], "targets.pick.joints = [0.0, 0.0]", "needs 6 values"),
+])
+def test_arm_target_errors(tmp_path, replace, key, message):
+    from conftest import need
+    need("yourdfpy")
+    f = arm_scenario(tmp_path, "tree")
+    text = f.read_text()
+    for old, new in replace:
+        assert old in text, old
+        text = text.replace(old, new)
+    f.write_text(text)
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(f)
+    assert str(e.value).startswith(f"{f}: {key}") and message in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("max_res", [4, 8])
+def test_an_arm_tree_and_its_segment_give_the_same_answer(tmp_path, max_res):
+    """The tree moves home -> pick_above -> pick -> pick_above; the one segment through the same joint waypoints
+    is the same motion: the same verdict, and at Max 4 (the coarse cell reaches the forearm) the same contact."""
+    from conftest import need
+    from workflow import verify
+    need("yourdfpy")
+    t = verify(arm_scenario(tmp_path, "tree"), base=max_res, max_res=max_res)
+    s = verify(arm_scenario(tmp_path, "segment"), base=max_res, max_res=max_res)
+    assert t.verdict is s.verdict
+    assert t.verdict is (Verdict.UNSAFE if max_res == 4 else Verdict.SAFE)
+    if t.verdict is Verdict.UNSAFE:
+        assert t.contact.voxel == s.contact.voxel and t.contact.part == s.contact.part
+        np.testing.assert_allclose(t.contact.config, s.contact.config, atol=1e-9)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from core.behaviour.script import parse_script
-from core.behaviour.tree import BehaviourError
-from core.errors import InputError
+from voxcegar.core.behaviour.script import parse_script
+from voxcegar.core.behaviour.tree import BehaviourError
+from voxcegar.core.errors import InputError
 
 
 def run(code, bb=None):

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from core.behaviour.script import parse_script
-from core.behaviour.tree import BehaviourError
-from core.behaviour.xml import load_tree
+from voxcegar.core.behaviour.script import parse_script
+from voxcegar.core.behaviour.tree import BehaviourError
+from voxcegar.core.behaviour.xml import load_tree
 
 BT = Path(__file__).parent / "fixtures" / "bt"
 

@@ -119,7 +119,7 @@ def test_interrupted_retreat_same_collision(reports):
 
 def test_interrupted_retreat_places_from_where_it_stopped():
     """A halted retreat: the next motion (to_place) starts from a pose on the retreat path, not at its target."""
-    from core.scenario import load_scenario
+    from voxcegar.core.scenario import load_scenario
     g = load_scenario(INTERRUPTED).behaviour.graph
     names = g.segment_names
     retreat = names.index("PickAndPlace/cycle/wait_for_human/interruptible/retreat_while_near/retreat"
