@@ -200,3 +200,19 @@ def test_tree_nodes_model_errors(tmp_path):
 def test_missing_main_file(tmp_path):
     with pytest.raises(BehaviourError, match=r"nope.xml:0: cannot read"):
         load_tree(tmp_path / "nope.xml")
+
+
+def test_nesting_deeper_than_btcpp_allows(tmp_path):
+    body = '<BehaviorTree ID="M">\n' + "<Inverter>" * 300 + "<AlwaysSuccess/>" + "</Inverter>" * 300 + "\n</BehaviorTree>"
+    with pytest.raises(BehaviourError, match=r"t.xml:3: the tree is nested deeper than 256 levels"):
+        load_tree(write(tmp_path, body))
+
+
+def test_subtrees_that_multiply_are_bounded(tmp_path):
+    # S0 uses S1 twice, S1 uses S2 twice, ...: 2^18 leaves once expanded
+    trees = "".join(f'<BehaviorTree ID="S{i}"><Sequence><SubTree ID="S{i + 1}"/><SubTree ID="S{i + 1}"/></Sequence>'
+                    f"</BehaviorTree>\n" for i in range(18))
+    body = f'<BehaviorTree ID="M"><SubTree ID="S0"/></BehaviorTree>\n{trees}<BehaviorTree ID="S18"><AlwaysSuccess/>' \
+           "</BehaviorTree>"
+    with pytest.raises(BehaviourError, match=r"expands to more than 100000 nodes"):
+        load_tree(write(tmp_path, body))

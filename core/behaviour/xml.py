@@ -57,6 +57,11 @@ REQUIRED_PORTS = {"Script": ("code",), "ScriptCondition": ("code",), "SetBlackbo
                   "Delay": ("delay_msec",), "Timeout": ("msec",), "Sleep": ("msec",),
                   **{f"Switch{k}": ("variable",) + tuple(f"case_{i}" for i in range(1, k + 1)) for k in range(2, 7)}}
 
+#: BehaviorTree.CPP's nesting limit (xml_parsing.cpp kMaxNestingDepth); and a bound on the expanded tree, whose
+#: SubTrees may multiply (a tree using a subtree twice that uses another twice ...)
+MAX_DEPTH = 256
+MAX_NODES = 100_000
+
 _CATEGORIES = ("Action", "Condition", "Control", "Decorator")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
@@ -211,6 +216,7 @@ class _Expander:
     def __init__(self, lib: _Library) -> None:
         self.lib = lib
         self.prefixes: set[str] = set()
+        self.count = 0
 
     def fail(self, el: _Element, message: str) -> BehaviourError:
         return BehaviourError(el.file, el.line, message)
@@ -244,7 +250,12 @@ class _Expander:
                             "<Decorator> and <SubTree> do)")
         return el.tag
 
-    def node(self, el: _Element, scope: _Scope, ancestors: tuple[str, ...]) -> BtNode:
+    def node(self, el: _Element, scope: _Scope, ancestors: tuple[str, ...], depth: int = 0) -> BtNode:
+        if depth > MAX_DEPTH:
+            raise self.fail(el, f"the tree is nested deeper than {MAX_DEPTH} levels")
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise self.fail(el, f"the tree expands to more than {MAX_NODES} nodes (SubTrees are copied in place)")
         kind = self.kind(el)
         if kind in UNSUPPORTED_BUILTINS:
             raise self.fail(el, f"{kind} is a BehaviorTree.CPP node outside the supported subset")
@@ -263,7 +274,7 @@ class _Expander:
                 raise self.fail(el, f"{kind} must have {' or '.join(map(str, want or ('1 or more',)))} "
                                 f"children, has {n}")
         if kind == "SubTree":
-            return self.subtree(el, scope, ancestors)
+            return self.subtree(el, scope, ancestors, depth)
         for port in REQUIRED_PORTS.get(kind, ()):
             if port not in el.attrs:
                 raise self.fail(el, f"{kind} {el.attrs.get('name', kind)!r} needs the port {port!r}")
@@ -282,10 +293,10 @@ class _Expander:
             else:
                 attrs[a] = v
         bt = BtNode(kind, el.attrs.get("name", kind), attrs, [], "", el.file, el.line)
-        bt.children = [self.node(c, scope, ancestors) for c in el.children]  # paths: set by _paths
+        bt.children = [self.node(c, scope, ancestors, depth + 1) for c in el.children]  # paths: by _paths
         return bt
 
-    def subtree(self, el: _Element, scope: _Scope, ancestors: tuple[str, ...]) -> BtNode:
+    def subtree(self, el: _Element, scope: _Scope, ancestors: tuple[str, ...], depth: int) -> BtNode:
         tid = el.attrs["ID"]
         if tid not in self.lib.trees:
             raise self.fail(el, f"<SubTree ID={tid!r}>: no tree with this ID (trees: {', '.join(sorted(self.lib.trees))})")
@@ -324,7 +335,7 @@ class _Expander:
             attrs["_init"] = init
         bt = BtNode("SubTree", name, attrs, [], "", el.file, el.line)
         root = self.lib.trees[tid].children[0]
-        bt.children = [self.node(root, inner, ancestors + (tid,))]
+        bt.children = [self.node(root, inner, ancestors + (tid,), depth + 1)]
         return bt
 
     def literal(self, el: _Element, port: str, v: str) -> str:
