@@ -1183,8 +1183,8 @@ class Motion(StatefulAction):
 
 
 class SequenceWithMemoryResetOnHalt(SequenceWithMemory):
-    """NOT BehaviorTree.CPP: a SequenceWithMemory whose halt() resets its index (the behaviour before commit
-    f3a6c429). Only for :data:`VARIANTS`, to tell a known deviation of the compiler from a new one."""
+    """NOT BehaviorTree.CPP: a SequenceWithMemory whose halt() resets its index (BehaviorTree.CPP before commit
+    f3a6c429, and the compiler until 37249e7). Only for :data:`VARIANTS`, to diagnose a difference."""
 
     def halt(self) -> None:
         self.current, self.skipped = 0, 0

@@ -403,13 +403,12 @@ def test_sequence_with_memory_keeps_its_index_when_halted(tmp_path):
         ([(f"{r}/IsClear", F), (f"{r}/IsClear", S), (f"{q}/MoveL[2]", RUN)], (0.3, 0.2, 0)),
         ([(f"{r}/IsClear", S), (f"{q}/MoveL[2]", S)], (0.3, 0.2, 0)),
     ], S)
+    # the tree tells the two readings apart: with the index reset, tick 5 restarts MoveL a
+    assert R.first_difference(R.reference_lts(spec), R.reference_lts(spec, "swm-halt-resets"), 8) is not None
 
 
-@pytest.mark.xfail(strict=True, reason="compiler resets SequenceWithMemory's index on halt; BehaviorTree.CPP "
-                   "src/controls/sequence_with_memory_node.cpp SequenceWithMemory::halt() is ControlNode::halt() "
-                   "only (commit f3a6c429, 'don't reset SequenceWithMemory when halted'); docs/behaviour.md "
-                   "'Halting' says the memory is reset")
 def test_compiler_sequence_with_memory_keeps_its_index_when_halted(tmp_path):
+    # an xfail until 37249e7: the compiler reset the index on halt (found by the random cross-check)
     assert agrees(spec_of(tmp_path, SWM_HALT), 8) is None
 
 
@@ -441,10 +440,6 @@ def _folder(seed: int) -> Path:
 
 # -- random trees: the cross-check ------------------------------------------------------------------------------
 
-class KnownDeviation(AssertionError):
-    """The model differs from BehaviorTree.CPP, but agrees with the interpreter made to deviate the known way."""
-
-
 def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks: int, tmp_path: Path) -> None:
     case = bt_random.random_case(seed, depth=depth, max_nodes=max_nodes)
     spec = case.spec(tmp_path)
@@ -462,22 +457,19 @@ def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks:
     model, ref = model_lts(compiled), R.reference_lts(spec)
     diff = R.first_difference(ref, model, k)
     if diff is not None:
-        for variant in R.VARIANTS:
-            if R.first_difference(R.reference_lts(spec, variant), model, k) is None:
-                raise KnownDeviation(f"seed {seed}: the model is the interpreter with {variant!r}")
-        raise AssertionError(f"seed {seed}:\n{diff}\n{case.files}")
+        # a diagnosis: is the model the interpreter with a deviation met before?
+        why = [v for v in R.VARIANTS if R.first_difference(R.reference_lts(spec, v), model, k) is None]
+        raise AssertionError(f"seed {seed} (the model behaves as the variant {why} of the reference):\n{diff}\n"
+                             f"{case.files}" if why else f"seed {seed}:\n{diff}\n{case.files}")
     rng = np.random.default_rng(seed)
     for _ in range(runs):
         r = R.random_run(spec, rng, ticks)
         assert R.is_run(model, r), f"seed {seed}: a random run of {len(r)} ticks is no path of the model"
 
 
-@pytest.mark.parametrize("seed", range(300))
+@pytest.mark.parametrize("seed", range(400))
 def test_random_trees(seed, tmp_path):
-    try:
-        cross_check(seed, k=10, depth=4, max_nodes=22, runs=3, ticks=120, tmp_path=tmp_path)
-    except KnownDeviation as e:   # the strict xfail above stands for it
-        pytest.xfail(str(e))
+    cross_check(seed, k=10, depth=4, max_nodes=22, runs=3, ticks=120, tmp_path=tmp_path)
 
 
 @pytest.mark.parametrize("seed", range(300, 340))
@@ -491,15 +483,14 @@ def test_random_trees_on_an_arm(seed, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("block", range(20))
 def test_random_trees_sweep(block, tmp_path):
-    # 2,000 bigger trees, 12 ticks deep; new differences are collected per block (the known deviation is
-    # tested by the strict xfails above)
+    # 2,000 bigger trees, 12 ticks deep; differences are collected per block
     bad = []
     for seed in range(10_000 + 100 * block, 10_000 + 100 * (block + 1)):
         folder = tmp_path / str(seed)
         folder.mkdir()
         try:
             cross_check(seed, k=12, depth=5, max_nodes=30, runs=2, ticks=200, tmp_path=folder)
-        except (pytest.skip.Exception, KnownDeviation):
+        except pytest.skip.Exception:
             continue
         except AssertionError as e:
             bad.append(str(e)[-3000:])
