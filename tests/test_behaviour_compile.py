@@ -432,3 +432,25 @@ def test_a_halted_sequence_with_memory_resumes_at_the_child_it_was_running():
     for run in runs:
         started = [i for i, t in enumerate(run[:-1]) if (b, "RUNNING") in t[0]]
         assert not started or all((a, "RUNNING") not in t[0] for t in run[started[0]:-1])
+
+
+def _trees() -> list[tuple[BtNode, dict[str, str], str]]:
+    move = lambda t, **a: N("MoveL", target=t, **a)  # noqa: E731
+    return [
+        (N("Fallback", N("ReactiveSequence", N("C"), move("A")), move("C")), {"C": "any"}, "never"),
+        (N("Sequence", N("Fallback", N("C1"), N("C2")), move("A"), N("Timeout", move("B"), msec="9")),
+         {"C1": "any", "C2": "any"}, "anywhere"),
+        (N("RetryUntilSuccessful", N("ReactiveSequence", N("C"), N("SequenceWithMemory", move("A"), move("B"))),
+           num_attempts="3"), {"C": "any"}, "never"),
+        (N("Parallel", N("Sleep", msec="5"), move("B"), success_count="1"), {}, "anywhere"),
+        (N("Repeat", N("IfThenElse", N("C"), move("A"), move("home")), num_cycles="3"), {"C": "any"}, "never"),
+    ]
+
+
+@pytest.mark.parametrize("k", range(5))
+def test_the_minimized_model_has_the_executions_of_the_full_one(k):
+    tree, outcomes, failure = _trees()[k]
+    raw = compile_behaviour(spec(tree, outcomes, motion_failure=failure))
+    small = compile_behaviour(spec(tree, outcomes, motion_failure=failure), minimize=True)
+    assert small.n_states <= raw.n_states
+    assert executions(small, 12) == executions(raw, 12)
