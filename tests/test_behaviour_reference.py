@@ -420,22 +420,22 @@ def test_two_motions_under_a_parallel_are_an_error(tmp_path):
         compile_behaviour(spec)
 
 
-def test_replay_and_merged_exploration_agree():
+def test_replay_and_merged_exploration_agree(tmp_path):
     # the interpreter's state save/restore: every execution replayed from the start equals the language of the
     # merged-state graph (a state that forgot a field would merge executions with different futures)
     for seed in range(40):
-        spec = bt_random.random_case(seed).spec(_folder(seed))
+        (tmp_path / str(seed)).mkdir()
+        spec = bt_random.random_case(seed).spec(tmp_path / str(seed))
         assert R.executions(spec, 7) == R.language(R.reference_lts(spec), 7), seed
 
 
-_TMP: dict[int, Path] = {}
-
-
-def _folder(seed: int) -> Path:
-    import tempfile
-    if seed not in _TMP:
-        _TMP[seed] = Path(tempfile.mkdtemp(prefix=f"bt{seed}_"))
-    return _TMP[seed]
+def test_execution_sets_equal_literally(tmp_path):
+    # the contract's statement itself on small trees: the set of replayed executions up to 7 ticks is the set of
+    # the model's paths up to 7 ticks (first_difference, used on the rest, is the same comparison done lazily)
+    for seed in range(40, 80):
+        (tmp_path / str(seed)).mkdir()
+        spec = bt_random.random_case(seed, depth=3, max_nodes=12).spec(tmp_path / str(seed))
+        assert R.executions(spec, 7) == R.language(model_lts(compile_behaviour(spec)), 7), seed
 
 
 # -- random trees: the cross-check ------------------------------------------------------------------------------
