@@ -46,7 +46,10 @@ class CompiledBehaviour:
     ticks    : (u, v) -> the leaves that returned a status in the tick u -> v, in tick order:
                ``{"node": path, "status": "SUCCESS" | "FAILURE" | "RUNNING" | "SKIPPED"}``
     finished : state -> the status the root returned ("SUCCESS", "FAILURE", or "SKIPPED"); it loops on itself
-    n_states : the compiled pose count (ids at or above it are added later by motion refinement)
+    n_states : the compiled pose count (ids at or above it are added later by motion refinement); it counts the
+               aliases: a second tick from u into a state v already entered from u goes to a copy of v (same
+               position and ticks out), so every (u, v) is one tick
+    seconds  : how long compiling took
     """
 
     graph: PoseGraph
