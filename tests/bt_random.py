@@ -226,7 +226,10 @@ class _Gen:
             return El(kind, {}, [cond] + [self.node(depth - 1, names, motion) for _ in range(n)])
         if kind.startswith("Switch"):
             cases = int(kind[len("Switch"):])
-            if "mode" in names and (self.p(0.6) or "goal" not in names):
+            if "flag" in names and self.p(0.15):
+                attrs = {"variable": "{flag}", "case_1": "true", "case_2": "false", "case_3": "x"}
+                attrs = {k: v for k, v in attrs.items() if k == "variable" or int(k[5:]) <= cases}
+            elif "mode" in names and (self.p(0.6) or "goal" not in names):
                 attrs = {"variable": "{mode}", **{f"case_{i}": str(i) for i in range(1, cases + 1)}}
             elif "goal" in names:
                 attrs = {"variable": "{goal}",
