@@ -420,6 +420,21 @@ def test_two_motions_under_a_parallel_are_an_error(tmp_path):
         compile_behaviour(spec)
 
 
+@pytest.mark.parametrize("body, match", [
+    ('<MoveL target="{nowhere}"/>', "unset entry 'nowhere'"),
+    ('<MoveL target="zzz"/>', "zzz"),
+    ('<Sequence><Script code="g := 3"/><MoveL target="{g}"/></Sequence>', "target"),
+    ('<Fallback><IsClear/><ScriptCondition code="n == 1"/></Fallback>', "unset entry 'n'"),
+])
+def test_errors_both_raise(tmp_path, body, match):
+    # reachable only after IsClear fails in the last case: the interpreter meets it in some execution
+    spec = spec_of(tmp_path, body)
+    err = R.first_error(spec, 3)
+    assert err is not None and match in str(err)
+    with pytest.raises(BehaviourError):
+        compile_behaviour(spec)
+
+
 def test_replay_and_merged_exploration_agree(tmp_path):
     # the interpreter's state save/restore: every execution replayed from the start equals the language of the
     # merged-state graph (a state that forgot a field would merge executions with different futures)
