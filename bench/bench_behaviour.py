@@ -6,9 +6,10 @@
 Each seed's tree is a root Sequence of five skills built from templates (Fallbacks over "any" conditions,
 a ReactiveSequence that can halt its motion, IfThenElse, RetryUntilSuccessful, Timeout), its 20 motions going to
 targets drawn in the free box above the right tray of examples/pick_and_place (x 1.0-1.4, y 0.2-0.6,
-z 1.0-1.4 m, the region safe.toml proves empty), so the expected verdict is SAFE; one more row per seed moves a
-target onto the middle tray (0.80, 0.70, 0.78), below its rim, so that only the branches reaching it collide
-(UNSAFE). Each tree is compiled as it is and minimized (compile_behaviour(minimize=True), the bisimulation
+z 1.0-1.4 m, the region safe.toml proves empty), so the expected verdict is SAFE ("safe"); the variant "near"
+moves one target to 4.25 cm above the middle tray's rim (its top is at z = 0.80 m), so the 4 cm gripper passes
+2.5 mm above it there (SAFE, after voxel refinement); "collide" moves it onto the tray's floor (0.80, 0.70, 0.78),
+so that only the branches reaching it collide (UNSAFE). Each tree is compiled as it is and minimized (compile_behaviour(minimize=True), the bisimulation
 quotient). Prints a table (states, compile seconds, verdict, check seconds) and writes
 bench/results/behaviour.csv (with the 1-minute load average per row: the cores are shared). Not a timed test.
 """
@@ -27,19 +28,21 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "examples" / "pick_and_place" / "safe.toml"
 RESULTS = ROOT / "bench" / "results"
-#: on the middle tray's floor, inside its rim: reaching it collides
-TRAY = np.array([0.80, 0.70, 0.78])
+#: one target per variant: none, 2.5 mm above the middle tray's rim (for the 4 cm gripper), on its floor
+MOVED = {"safe": None, "near": np.array([0.80, 0.70, 0.8425]), "collide": np.array([0.80, 0.70, 0.78])}
 
 
-def generated_tree(seed: int, collide: bool = False):
-    """(root BtNode with 50 nodes of which 20 are MoveL, targets {name: (3,)}): the bench's tree."""
+def generated_tree(seed: int, variant: str = "safe"):
+    """(root BtNode with 50 nodes of which 20 are MoveL, targets {name: (3,)}): the bench's tree; ``variant``
+    (a key of :data:`MOVED`) moves target t7."""
     from voxcegar.core.behaviour.tree import BtNode
     rng = np.random.default_rng(seed)
     targets = {"home": np.array([1.2, 0.4, 1.4])}
     for k in range(8):
         targets[f"t{k}"] = np.round(rng.uniform([1.0, 0.2, 1.0], [1.4, 0.6, 1.4]), 3)
-    if collide:
-        targets["t7"] = TRAY
+    moved = MOVED[variant]
+    if moved is not None:
+        targets["t7"] = moved
 
     def N(kind, *children, **attrs):
         return BtNode(kind, kind, dict(attrs), list(children), "", "generated.xml", 1)
@@ -111,9 +114,9 @@ def main() -> int:
     grid, _ = max_grid(grid, args.max, str(CELL))
     rows = []
     minimize = {"both": (False, True), "yes": (True,), "no": (False,)}[args.minimize]
-    runs = [(seed, collide, m) for seed in range(args.seeds) for collide in (False, True) for m in minimize]
-    for seed, collide, mini in runs:
-        tree, targets = generated_tree(seed, collide)
+    runs = [(seed, v, m) for seed in range(args.seeds) for v in MOVED for m in minimize]
+    for seed, variant, mini in runs:
+        tree, targets = generated_tree(seed, variant)
         n_nodes = sum(1 for _ in tree.walk())
         n_moves = sum(1 for n in tree.walk() if n.kind == "MoveL")
         spec = BehaviourSpec(tree, {"MoveL": MotionType("target", "linear")},
@@ -129,7 +132,7 @@ def main() -> int:
         for name in args.backends.split(","):
             cls = plugins.get_backend(name)
             ok, why = cls.availability()
-            row = {"seed": seed, "variant": "collide" if collide else "safe", "minimized": mini, "nodes": n_nodes,
+            row = {"seed": seed, "variant": variant, "minimized": mini, "nodes": n_nodes,
                    "motions": n_moves, "states": cb.n_states, "positions": distinct,
                    "edges": sum(len(s) for s in cb.graph.successors), "compile_s": round(compile_s, 2),
                    "prepare_s": round(prepare_s, 2), "backend": name, "max": args.max, "base": args.base}
