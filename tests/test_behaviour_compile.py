@@ -454,3 +454,15 @@ def test_the_minimized_model_has_the_executions_of_the_full_one(k):
     small = compile_behaviour(spec(tree, outcomes, motion_failure=failure), minimize=True)
     assert small.n_states <= raw.n_states
     assert executions(small, 12) == executions(raw, 12)
+
+
+def test_set_blackboard_types_a_new_entry_and_converts_into_an_existing_one():
+    tree = N("Sequence", N("SetBlackboard", output_key="n", value="41"), N("Script", code="n += 1"),
+             N("SetBlackboard", output_key="n", value="7"), N("ScriptCondition", code="n == 7"),
+             N("SetBlackboard", output_key="k", value="g"), N("SetBlackboard", output_key="{k}", value="C"),
+             N("MoveL", target="{g}"))
+    (run,) = executions(compile_behaviour(spec(tree)), 10)
+    assert run[0][1] == (0.0, 0.01, 0.0) and run[-1] == ("SUCCESS",)   # g = 'C' through k
+    bad = N("Sequence", N("SetBlackboard", output_key="n", value="1"), N("SetBlackboard", output_key="n", value="x"))
+    with pytest.raises(BehaviourError, match="value='x' into the int entry 'n'"):
+        compile_behaviour(spec(bad))

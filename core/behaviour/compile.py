@@ -9,6 +9,7 @@ states every rule.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, cast
@@ -365,10 +366,29 @@ class _Compiler:
         yield (SUCCESS if self.cond(i, "code", c) else FAILURE), c
 
     def t_SetBlackboard(self, i: int, c: _Ctx):
-        key = self.nodes[i].attrs["output_key"].strip()
-        key = key[1:-1] if _is_ref(key) else key
+        # output_key is a port like any other: "{x}" names the entry whose value is the key (getInput)
+        key = self.read(i, "output_key", c)
+        if not isinstance(key, str):
+            raise self.fail(i, f"output_key = {key!r}: not a blackboard name")
+        key = key.strip()
         raw = self.nodes[i].attrs["value"]
-        c.bb[key] = self.read(i, "value", c) if _is_ref(raw) else _literal(raw)
+        if _is_ref(raw):
+            c.bb[key] = self.read(i, "value", c)
+        else:   # a literal: typed for a new entry, converted to the type of an existing one (as BT.CPP does)
+            old = c.bb.get(key)
+            text = raw.strip()
+            if old is None:
+                c.bb[key] = _literal(raw)
+            elif isinstance(old, bool):
+                if text.lower() not in ("true", "false"):
+                    raise self.fail(i, f"value={raw!r} into the bool entry {key!r}")
+                c.bb[key] = text.lower() == "true"
+            elif isinstance(old, int):
+                if not _is_int(text):
+                    raise self.fail(i, f"value={raw!r} into the int entry {key!r}")
+                c.bb[key] = int(text)
+            else:
+                c.bb[key] = raw
         yield SUCCESS, c
 
     def t_Sleep(self, i: int, c: _Ctx):
@@ -840,15 +860,17 @@ def _is_ref(raw: str) -> bool:
     return s.startswith("{") and s.endswith("}") and len(s) > 2
 
 
+def _is_int(text: str) -> bool:
+    return re.fullmatch(r"-?[0-9]+", text) is not None
+
+
 def _literal(raw: str) -> Value:
-    """A SetBlackboard literal: true/false, an integer, else the string itself (a target or enum name)."""
+    """A SetBlackboard literal for a new entry: true/false, a decimal integer, else the string itself (a target or
+    enum name)."""
     s = raw.strip()
     if s in ("true", "false"):
         return s == "true"
-    try:
-        return int(s)
-    except ValueError:
-        return raw
+    return int(s) if _is_int(s) else raw
 
 
 def _text(v: Value) -> str:
