@@ -466,3 +466,13 @@ def test_set_blackboard_types_a_new_entry_and_converts_into_an_existing_one():
     bad = N("Sequence", N("SetBlackboard", output_key="n", value="1"), N("SetBlackboard", output_key="n", value="x"))
     with pytest.raises(BehaviourError, match="value='x' into the int entry 'n'"):
         compile_behaviour(spec(bad))
+
+
+@pytest.mark.parametrize("value, case, match", [("2", "2", True), ("2", "02", True), ("2", "+2", False),
+                                                 ("0.5", ".5", True), ("1", "1.0000001", True), ("a", "A", False)])
+def test_switch_cases_compare_as_check_string_equality_does(value, case, match):
+    # CheckStringEquality: strings, then std::from_chars ints (no '+'), then reals within float epsilon (1.19e-7)
+    tree = N("Switch2", N("AlwaysSuccess", name="hit"), N("AlwaysFailure", name="other"),
+             N("AlwaysFailure", name="default"), variable=value, case_1=case, case_2="zzz")
+    (run,) = executions(compile_behaviour(spec(tree)), 3)
+    assert run[-1] == (("SUCCESS",) if match else ("FAILURE",))

@@ -877,14 +877,19 @@ def _text(v: Value) -> str:
     return ("true" if v else "false") if isinstance(v, bool) else str(v)
 
 
+_REAL = re.compile(r"-?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?")
+_FLOAT_EPS = float(np.finfo(np.float32).eps)
+
+
 def _case_equal(a: str, b: str) -> bool:
-    """``CheckStringEquality``: equal strings, or both integers and equal."""
+    """``details::CheckStringEquality``: equal strings, else both integers and equal, else both reals within
+    float epsilon (``std::from_chars`` forms: no leading '+')."""
     if a == b:
         return True
-    try:
-        return int(a) == int(b)
-    except ValueError:
-        return False
+    if _is_int(a) and _is_int(b):
+        if int(a) == int(b):
+            return True
+    return bool(_REAL.fullmatch(a) and _REAL.fullmatch(b) and abs(float(a) - float(b)) <= _FLOAT_EPS)
 
 
 def compile_behaviour(spec: BehaviourSpec, *, max_states: int = MAX_POSES,
