@@ -476,3 +476,9 @@ def test_switch_cases_compare_as_check_string_equality_does(value, case, match):
              N("AlwaysFailure", name="default"), variable=value, case_1=case, case_2="zzz")
     (run,) = executions(compile_behaviour(spec(tree)), 3)
     assert run[-1] == (("SUCCESS",) if match else ("FAILURE",))
+
+
+def test_a_tree_too_wide_to_tick_recursively_is_one_line():
+    tree = N("Sequence", *[N("AlwaysSuccess", name=f"a{i}") for i in range(2000)])
+    with pytest.raises(BehaviourError, match=r"task\.xml:1: the tree \(2001 nodes\) nests too deeply"):
+        compile_behaviour(spec(tree))

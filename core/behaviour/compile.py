@@ -904,7 +904,12 @@ def compile_behaviour(spec: BehaviourSpec, *, max_states: int = MAX_POSES,
     import time
     t0 = time.perf_counter()
     cc = _Compiler(spec)
-    lts = _explore(cc, spec, max_states)
+    try:
+        lts = _explore(cc, spec, max_states)
+    except RecursionError:   # a tick recurses per nesting level and per sibling it moves on to in one tick
+        raise BehaviourError(spec.tree.file, spec.tree.line,
+                             f"the tree ({len(cc.nodes)} nodes) nests too deeply or has too many children ticked "
+                             f"in one tick to compile") from None
     if minimize:
         lts = _quotient(lts)
     graph, ticks, finished = _materialize(cc, spec, lts, max_states)
