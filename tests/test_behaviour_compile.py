@@ -479,6 +479,12 @@ def test_switch_cases_compare_as_check_string_equality_does(value, case, match):
 
 
 def test_a_tree_too_wide_to_tick_recursively_is_one_line():
+    import sys
     tree = N("Sequence", *[N("AlwaysSuccess", name=f"a{i}") for i in range(2000)])
-    with pytest.raises(BehaviourError, match=r"task\.xml:1: the tree \(2001 nodes\) nests too deeply"):
-        compile_behaviour(spec(tree))
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(1000)   # other modules may raise it; the default makes 2000 siblings too many
+    try:
+        with pytest.raises(BehaviourError, match=r"task\.xml:1: the tree \(2001 nodes\) nests too deeply"):
+            compile_behaviour(spec(tree))
+    finally:
+        sys.setrecursionlimit(limit)
