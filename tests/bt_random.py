@@ -250,6 +250,11 @@ class _Gen:
             else:
                 attrs = {"max_failures": str(self.pick((1, -1, count)))}
             return El(kind, attrs, children)
+        if kind.startswith("Reactive") and self.p(0.6):
+            # the reactive pattern: a guard re-ticked before a running child, or a script changing an entry
+            # the later children read (a Switch's variable, a _while, a target)
+            guard = self.leaf(names, False, condition=True) if self.p(0.6) else El("Script", {"code": self.script(names)})
+            return El(kind, {}, [guard] + [self.node(depth - 1, names, motion) for _ in range(count - 1)])
         return El(kind, {}, [self.node(depth - 1, names, motion) for _ in range(count)])
 
     _moves: dict[str, bool]

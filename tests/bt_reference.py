@@ -19,7 +19,7 @@ returns SUCCESS or FAILURE, with that status (None when cut at the bound).
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Hashable, Iterator
+from collections.abc import Callable, Hashable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -1220,9 +1220,10 @@ class Interpreter:
     """One execution of ``spec.tree``: ``tick(oracle)`` as ``Tree::tickRoot`` once; ``state()`` / ``restore()``
     save and restore everything the future depends on (every node's fields, the blackboard, the pose)."""
 
-    def __init__(self, spec: BehaviourSpec, variant: str | None = None) -> None:
+    def __init__(self, spec: BehaviourSpec, variant: str | Mapping[str, type[Node]] | None = None) -> None:
         self.spec = spec
-        self.classes = {**_BUILTIN, **(VARIANTS[variant] if variant else {})}
+        changed = VARIANTS[variant] if isinstance(variant, str) else variant or {}
+        self.classes = {**_BUILTIN, **changed}
         start = np.asarray(spec.targets[spec.start], dtype=float)
         self.ctx = Ctx(spec, {}, start)
         self.nodes: list[Node] = []
@@ -1234,7 +1235,8 @@ class Interpreter:
         spec = self.spec
         cls = self.classes.get(bt.kind)
         if cls is None:
-            cls = Motion if bt.kind in spec.motions else Outcome if bt.kind in spec.outcomes else None
+            cls = (self.classes.get("<motion>", Motion) if bt.kind in spec.motions
+                   else self.classes.get("<outcome>", Outcome) if bt.kind in spec.outcomes else None)
         if cls is None:
             raise _error(bt, "unknown node type (not built in, not in [behaviour.motions] or [behaviour.outcomes])")
         node = cls(bt, self.ctx, children)
@@ -1329,9 +1331,10 @@ class Lts:
     next: Callable[[Hashable], list[tuple[Label, Hashable]]]
 
 
-def reference_lts(spec: BehaviourSpec, variant: str | None = None) -> Lts:
+def reference_lts(spec: BehaviourSpec, variant: str | Mapping[str, type[Node]] | None = None) -> Lts:
     """The interpreter's executions as a graph of merged states, expanded on demand (memoised).
-    variant: a name in :data:`VARIANTS` (a known deviation from BehaviorTree.CPP), or None."""
+    variant: a name in :data:`VARIANTS` (a known deviation from BehaviorTree.CPP), or node type -> class to
+    use instead of the built-in one (a mutant), or None."""
     interp = Interpreter(spec, variant)
     memo: dict[Hashable, list[tuple[Label, Hashable]]] = {}
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import bt_mutants
 import bt_random
 import bt_reference as R
 from voxcegar.core.behaviour.compile import CompiledBehaviour, compile_behaviour
@@ -376,6 +377,50 @@ def test_delay_waits_a_nondeterministic_number_of_ticks(tmp_path):
     assert agrees(spec, 8) is None
 
 
+PRECONDITION = """<Sequence>
+  <Script code="flag := true"/>
+  <ReactiveSequence>
+    <Script code="flag := !flag"/>
+    <Precondition if="!flag"><MoveL target="a"/></Precondition>
+  </ReactiveSequence>
+</Sequence>"""
+
+PRECONDITION_HALT = """<Sequence>
+  <Script code="flag := false"/>
+  <RetryUntilSuccessful num_attempts="2">
+    <ReactiveSequence>
+      <IsClear/>
+      <Precondition if="!flag">
+        <Sequence><Script code="flag := true"/><MoveL target="a"/></Sequence>
+      </Precondition>
+    </ReactiveSequence>
+  </RetryUntilSuccessful>
+</Sequence>"""
+
+
+def test_precondition_is_checked_until_the_child_starts(tmp_path):
+    # the Script flips flag before the Precondition each tick: true at tick 1 (flag false) starts MoveL a;
+    # at tick 2 flag is true, but the child is running, so `if` is not evaluated again
+    spec = spec_of(tmp_path, PRECONDITION)
+    p, r = "MainTree/Sequence", "MainTree/Sequence/ReactiveSequence"
+    check(run(spec, [], ticks=2), [
+        ([(f"{p}/Script", S), (f"{r}/Script", S), (f"{r}/Precondition/MoveL", RUN)], (0.1, 0, 0)),
+        ([(f"{r}/Script", S), (f"{r}/Precondition/MoveL", RUN)], (0.2, 0, 0)),
+    ], None)
+    assert agrees(spec, 8) is None
+    # halted (IsClear F at tick 2) the Precondition keeps _children_running (script_precondition.h has no
+    # halt()): the Retry's second attempt in that tick skips `if` (now false) and restarts its child
+    spec = spec_of(tmp_path, PRECONDITION_HALT)
+    r = "MainTree/Sequence/RetryUntilSuccessful/ReactiveSequence"
+    q = f"{r}/Precondition/Sequence"
+    check(run(spec, [0, 1, 0], ticks=2), [
+        ([("MainTree/Sequence/Script", S), (f"{r}/IsClear", S), (f"{q}/Script", S), (f"{q}/MoveL", RUN)],
+         (0.1, 0, 0)),
+        ([(f"{r}/IsClear", F), (f"{r}/IsClear", S), (f"{q}/Script", S), (f"{q}/MoveL", RUN)], (0.2, 0, 0)),
+    ], None)
+    assert agrees(spec, 8) is None
+
+
 SWM_HALT = """<RetryUntilSuccessful num_attempts="3">
   <ReactiveSequence>
     <IsClear/>
@@ -510,3 +555,46 @@ def test_random_trees_sweep(block, tmp_path):
         except AssertionError as e:
             bad.append(str(e)[-3000:])
     assert not bad, "\n".join(bad)
+
+
+# -- the tests' own strength: every mutant of the reference is told apart ----------------------------------------
+
+HAND_TESTS = [test_reactive_sequence_halts_the_motion_where_the_robot_is,
+              test_sequence_with_memory_resumes_at_the_failed_child, test_sequence_restarts_after_failure,
+              test_repeat_and_retry_counters, test_timeout_expiry,
+              test_if_then_else_ticks_the_condition_once_while_do_else_every_tick, test_switch_on_a_blackboard_value,
+              test_skip_if_and_while, test_a_motion_as_while_do_else_condition_keeps_its_success, test_subtree_ports,
+              test_run_once_remembers_and_on_halted_runs, test_parallel_counts_skipped_children_with_a_negative_threshold,
+              test_delay_waits_a_nondeterministic_number_of_ticks, test_precondition_is_checked_until_the_child_starts,
+              test_sequence_with_memory_keeps_its_index_when_halted]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(bt_mutants.MUTANTS))
+def test_every_mutant_is_told_apart(name, tmp_path, monkeypatch):
+    # a plausible misreading of the C++ swapped into the reference must fail a hand-worked test (their
+    # expectations come from the C++ source) or differ on one of the fast random trees; which one is reported
+    classes = bt_mutants.MUTANTS[name]
+    killers = []
+    with monkeypatch.context() as m:
+        for kind, cls in classes.items():
+            m.setitem(R._BUILTIN, kind, cls)
+        for i, test in enumerate(HAND_TESTS):
+            folder = tmp_path / f"hand{i}"
+            folder.mkdir()
+            try:
+                test(folder)
+            except (AssertionError, BehaviourError):
+                killers.append(test.__name__)
+    seeds = []
+    for seed in range(400):
+        folder = tmp_path / str(seed)
+        folder.mkdir()
+        spec = bt_random.random_case(seed, depth=4, max_nodes=22).spec(folder)
+        try:
+            if R.first_difference(R.reference_lts(spec), R.reference_lts(spec, classes), 10) is not None:
+                seeds.append(seed)
+        except BehaviourError:
+            continue
+    print(f"{name}: hand-worked {killers}; random seeds {len(seeds)}/400 {seeds[:10]}")
+    assert killers or seeds, f"no tree tells the mutant {name!r} from the reference"
