@@ -137,10 +137,17 @@ def test_interrupted_retreat_places_from_where_it_stopped():
     assert len(mid) > 10  # from many poses along it, not only from its target
 
 
+# the interrupted retreat (4,281 states) through the 21 checks from Base 4 takes nusmv 72 s and bmc about 10
+# minutes here: the direct run at Max 128 for it (the collision variant goes through the refinements); bmc's
+# k-induction on the near miss from Base 16 takes 160 s: bmc does its direct run too
+CASES = [(COLLISION, 4, 128), (INTERRUPTED, 128, 128), (SAFE, 4, 128), (NEAR, 16, 128), (NEAR, 64, 64)]
+BMC = [(NEAR, 128, 128) if c[:2] == (NEAR, 16) else c for c in CASES]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", ["bmc", "nusmv"])
-@pytest.mark.parametrize("scenario, base, max_res", [(COLLISION, 4, 128), (INTERRUPTED, 4, 128), (SAFE, 4, 128),
-                                                     (NEAR, 16, 128), (NEAR, 64, 64)])
+@pytest.mark.parametrize("backend, scenario, base, max_res",
+                         [pytest.param(b, *c, id=f"{b}-{c[0].stem}-{c[1]}-{c[2]}")
+                          for b, cases in (("nusmv", CASES), ("bmc", BMC)) for c in cases])
 def test_every_backend_agrees_with_explicit(backend, scenario, base, max_res):
     cls = require_backend(backend)
     ref = verify(scenario, base=base, max_res=max_res)
