@@ -195,9 +195,38 @@ class _Gen:
     def node(self, depth: int, names: frozenset[str], motion: bool = True, top: bool = False) -> El:
         if depth <= 0 or (not top and self.p(0.25)):
             return self.leaf(names, motion)
+        if depth >= 2 and self.p(0.1):
+            return self.pattern(depth, names, motion)
         if self.p(0.35):
             return self.decorate(self.decorator(depth, names, motion), names)
         return self.decorate(self.control(depth, names, motion), names)
+
+    def pattern(self, depth: int, names: frozenset[str], motion: bool) -> El:
+        """A shape where memory meets halting (rare by chance), filled at random: a node with memory (a
+        SequenceWithMemory, a Precondition, a Switch whose variable a guard changes) under a reactive guard,
+        retried so that it is ticked again after the halt."""
+        def body() -> El:   # mostly a motion: something that runs over several ticks
+            if motion and self.p(0.6):
+                return El("MoveL", {"target": self.pick(tuple(TARGETS))})
+            return self.node(depth - 2, names, motion)
+
+        guard = self.leaf(names, False, condition=True)
+        shape = self.pick(("memory", "precondition", "switch"))
+        if shape == "memory":
+            inner = El("SequenceWithMemory", {}, [body(), body()])
+        elif shape == "precondition":
+            cond, read = self.pick([(c, v) for c, v in CONDITIONS if v <= names])
+            # the script in the child changes what the condition reads, so re-evaluating it would matter
+            script = self.pick([c for c, v in SCRIPTS if v <= names and v & read] or [self.script(names)])
+            inner = El("Precondition", {"if": cond, "else": "FAILURE"},
+                       [El("Sequence", {}, [El("Script", {"code": script}), body()])])
+        else:
+            names_ok = "mode" in names
+            guard = El("Script", {"code": self.script(frozenset({"mode"}) if names_ok else names)})
+            inner = El("Switch2", {"variable": "{mode}", "case_1": "1", "case_2": "2"} if names_ok else
+                       {"variable": "{goal}", "case_1": "a", "case_2": "b"}, [body(), body(), body()])
+        reactive = El(self.pick(("ReactiveSequence", "ReactiveFallback")), {}, [guard, inner])
+        return El("RetryUntilSuccessful", {"num_attempts": str(self.pick((2, 3)))}, [reactive])
 
     def decorator(self, depth: int, names: frozenset[str], motion: bool) -> El:
         kind = self.pick(DECORATORS)

@@ -377,6 +377,18 @@ def test_delay_waits_a_nondeterministic_number_of_ticks(tmp_path):
     assert agrees(spec, 8) is None
 
 
+def test_keep_running_until_failure_over_a_skipped_child(tmp_path):
+    # keep_running_until_failure_node.h: a SKIPPED child falls to `return status()`, RUNNING (set at the start
+    # of its tick): the Sequence never reaches AlwaysFailure, every tick the same
+    spec = spec_of(tmp_path, """<Sequence>
+  <KeepRunningUntilFailure><AlwaysSuccess _skipIf="true"/></KeepRunningUntilFailure>
+  <AlwaysFailure/>
+</Sequence>""")
+    check(run(spec, [], ticks=3), [([("MainTree/Sequence/KeepRunningUntilFailure/AlwaysSuccess", SKIP)], (0, 0, 0))]
+          * 3, None)
+    assert agrees(spec, 5) is None
+
+
 PRECONDITION = """<Sequence>
   <Script code="flag := true"/>
   <ReactiveSequence>
@@ -566,7 +578,8 @@ HAND_TESTS = [test_reactive_sequence_halts_the_motion_where_the_robot_is,
               test_skip_if_and_while, test_a_motion_as_while_do_else_condition_keeps_its_success, test_subtree_ports,
               test_run_once_remembers_and_on_halted_runs, test_parallel_counts_skipped_children_with_a_negative_threshold,
               test_delay_waits_a_nondeterministic_number_of_ticks, test_precondition_is_checked_until_the_child_starts,
-              test_sequence_with_memory_keeps_its_index_when_halted]
+              test_sequence_with_memory_keeps_its_index_when_halted,
+              test_keep_running_until_failure_over_a_skipped_child]
 
 
 @pytest.mark.slow
