@@ -303,7 +303,7 @@ def _tree_scenario(c: _Checker, doc: dict, p: Path, *, name: str, environment: E
                    ) -> Scenario:
     """A scenario whose motion is a behaviour tree: the tree loaded, checked against the keys and compiled."""
     from .behaviour.compile import compile_behaviour
-    from .behaviour.spec import parse_behaviour
+    from .behaviour.spec import parse_behaviour, unused
 
     if "segment" in motion:
         raise c.fail("motion.segment", _MISSING, "not used with [behaviour] tree (the tree's motions and [targets] "
@@ -314,8 +314,8 @@ def _tree_scenario(c: _Checker, doc: dict, p: Path, *, name: str, environment: E
     compiled = compile_behaviour(spec)
     verify = _verify(c, doc.get("verify", {}))
     return Scenario(path=p, name=name, environment=environment, radius=radius, step=step, segments=[],
-                    start=spec.start, next={}, verify=verify, warnings=[], spheres=spheres, clearance=clearance,
-                    arm=arm, behaviour=compiled, behaviour_spec=spec)
+                    start=spec.start, next={}, verify=verify, warnings=unused(spec.tree, spec.motions, spec.outcomes),
+                    spheres=spheres, clearance=clearance, arm=arm, behaviour=compiled, behaviour_spec=spec)
 
 
 def _robot(c: _Checker, value: Any) -> tuple[list[tuple[tuple[float, float, float], float]], float]:

@@ -269,3 +269,11 @@ def test_an_arm_tree_and_its_segment_give_the_same_answer(tmp_path, max_res):
     if t.verdict is Verdict.UNSAFE:
         assert t.contact.voxel == s.contact.voxel and t.contact.part == s.contact.part
         np.testing.assert_allclose(t.contact.config, s.contact.config, atol=1e-9)
+
+
+def test_listed_types_the_tree_never_uses_are_warned(tmp_path):
+    s = load_scenario(scenario(tmp_path, replace=[('target="{via}"', 'target="b"'),
+                                                  ('IsClear = "any"', 'IsClear = "any"\nIsClar = "failure"')]))
+    assert s.warnings == ["behaviour.outcomes.IsClar: no node of this type in the tree"]
+    s = load_scenario(scenario(tmp_path, replace=[('target="{via}"', 'target="b"')]))
+    assert s.warnings == []

@@ -74,6 +74,14 @@ def check_tree(tree: BtNode, motions: dict[str, MotionType], outcomes: dict[str,
                                  "in [behaviour.motions] or [behaviour.outcomes]")
 
 
+def unused(tree: BtNode, motions: dict[str, MotionType], outcomes: dict[str, str]) -> list[str]:
+    """Warnings: node types listed in [behaviour.motions] / [behaviour.outcomes] that no node of the tree has
+    (a typo there would otherwise leave the tree's node unlisted, an error, or the entry silently unused)."""
+    kinds = {n.kind for n in tree.walk()}
+    return [f"behaviour.{table}.{k}: no node of this type in the tree" for table, listed in
+            (("motions", motions), ("outcomes", outcomes)) for k in listed if k not in kinds]
+
+
 def parse_behaviour(c: Any, beh: dict, targets_raw: Any, base_dir: Path, step: float, arm: Any = None
                     ) -> BehaviourSpec:
     """The tree form of ``[behaviour]`` and ``[targets]`` -> the spec (the tree loaded and checked).
