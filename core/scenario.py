@@ -524,6 +524,11 @@ def _behaviour(c: _Checker, value: Any, segments: list[Segment]) -> tuple[str, d
     default_next = {n: ([names[i + 1]] if i + 1 < len(names) else []) for i, n in enumerate(names)}
     if value is _MISSING:
         return names[0], default_next
+    if isinstance(value, dict):
+        for k in ("main", "motion_failure", "motions", "outcomes"):
+            if k in value:  # a tree's key without the tree
+                raise c.fail(_join("behaviour", k), value[k], "only used with a behaviour tree: add "
+                             "behaviour.tree = \"task.xml\"")
     beh = c.table(value, "behaviour", ("start", "next"))
     start = names[0]
     if "start" in beh:

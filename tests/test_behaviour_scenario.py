@@ -277,3 +277,12 @@ def test_listed_types_the_tree_never_uses_are_warned(tmp_path):
     assert s.warnings == ["behaviour.outcomes.IsClar: no node of this type in the tree"]
     s = load_scenario(scenario(tmp_path, replace=[('target="{via}"', 'target="b"')]))
     assert s.warnings == []
+
+
+def test_tree_keys_without_a_tree(tmp_path):
+    f = tmp_path / "seg.toml"
+    f.write_text(TOML.split("[behaviour]")[0] + '[[motion.segment]]\nname = "s"\nwaypoints = [[0.8, 0.8, 0.8], '
+                 '[1.2, 0.8, 0.8]]\n[behaviour]\nstart = "s"\n[behaviour.outcomes]\nIsClear = "any"\n')
+    with pytest.raises(ScenarioError, match=r"seg.toml: behaviour.outcomes = \{'IsClear': 'any'\}: only used with a "
+                                            r"behaviour tree: add behaviour.tree"):
+        load_scenario(f)
