@@ -170,6 +170,8 @@ def write(tmp_path, body, models=""):
     ('<BehaviorTree ID="M">\n<SubTree ID="S" n="40000"/>\n</BehaviorTree>\n'
      '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>', 3, "port n='40000': outside -32768..32767"),
     ('<include/>\n<BehaviorTree ID="M"><AlwaysSuccess/></BehaviorTree>', 2, "<include> needs a path attribute"),
+    ('<BehaviorTree ID="M">\n<SubTree ID="S" __shared_blackboard="true"/>\n</BehaviorTree>\n'
+     '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>', 3, "__shared_blackboard is BehaviorTree.CPP v3"),
 ])
 def test_structure_errors(tmp_path, body, line, message):
     with pytest.raises(BehaviourError) as e:

@@ -303,6 +303,9 @@ class _Expander:
         if tid in ancestors:
             raise self.fail(el, f"<SubTree ID={tid!r}>: the tree includes itself ({' -> '.join(ancestors + (tid,))})")
         name = el.attrs.get("name", tid)
+        if "__shared_blackboard" in el.attrs:
+            raise self.fail(el, f"<SubTree ID={tid!r}>: __shared_blackboard is BehaviorTree.CPP v3; v4 writes "
+                            "_autoremap=\"true\"")
         auto_v = el.attrs.get("_autoremap", "false")
         if auto_v not in ("true", "false", "1", "0"):
             raise self.fail(el, f"_autoremap={auto_v!r}: expected true or false")
