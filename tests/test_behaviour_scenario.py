@@ -3,6 +3,7 @@ and one-line errors naming the scenario file and key (ScenarioError) or the XML 
 
 from __future__ import annotations
 
+import json
 import textwrap
 
 import numpy as np
@@ -286,3 +287,37 @@ def test_tree_keys_without_a_tree(tmp_path):
     with pytest.raises(ScenarioError, match=r"seg.toml: behaviour.outcomes = \{'IsClear': 'any'\}: only used with a "
                                             r"behaviour tree: add behaviour.tree"):
         load_scenario(f)
+
+
+def test_a_run_through_motion_refinement_keeps_its_ticks(tmp_path):
+    """The first motion grazes a shelf (3 cm under it at a 0.1 m step: motion refinement adds poses), the second
+    drives into a post. The JSON behaviour skips the added poses: 12 RUNNING ticks of 'pass' (1.2 m at 0.1 m), the
+    tick at b where it succeeds and 'hit' starts, then 'hit' until the post (y 1.2 minus the voxel and radius)."""
+    from conftest import cli
+    (tmp_path / "t.xml").write_text('<root BTCPP_format="4"><BehaviorTree ID="M"><Sequence>'
+                                    '<MoveL name="pass" target="b"/><MoveL name="hit" target="c"/>'
+                                    '</Sequence></BehaviorTree></root>')
+    f = tmp_path / "s.toml"
+    f.write_text(TOML.replace('boxes = [{min = [0.0, 0.0, 0.0], max = [0.2, 0.2, 0.2], name = "block"}]',
+                              'boxes = [{min = [0.6, 0.7, 0.87], max = [1.0, 0.9, 1.0], name = "shelf"}, '
+                              '{min = [1.3, 1.2, 0.7], max = [1.5, 1.4, 0.9], name = "post"}]')
+                 .replace("resolution = 16", "resolution = 64").replace('"task.xml"', '"t.xml"')
+                 .replace('IsClear = "any"', "").replace("a = [0.8, 0.8, 0.8]\nb = [1.2, 0.8, 0.8]",
+                                                         "a = [0.2, 0.8, 0.8]\nb = [1.4, 0.8, 0.8]\nc = [1.4, 1.5, 0.8]"))
+    j = tmp_path / "r.json"
+    r = cli("verify", str(f), "--json", str(j), "--quiet")
+    assert r.returncode == 1, r.stderr
+    rep = json.loads(j.read_text())
+    assert rep["motion_refinements"] >= 1 and rep["poses_refined"] > rep["poses"]
+    c = rep["counterexample"]
+    ev = [(e["node"].rsplit("/", 1)[-1], e["status"]) for e in c["behaviour"]]
+    assert ev == [("pass", "RUNNING")] * 12 + [("pass", "SUCCESS")] + [("hit", "RUNNING")] * 4
+    compiled_ids = [s["pose"] for s in c["steps"] if s["pose"] < rep["poses"]]
+    assert any(s["pose"] >= rep["poses"] for s in c["steps"])  # the run passes added poses
+    ticks = compiled_ids[:-1]  # each event names the state its tick left; the tick at b has two events
+    assert [e["pose"] for e in c["behaviour"]] == ticks[:12] + [ticks[12]] * 2 + ticks[13:]
+    k = c["contact"]
+    assert k["obstacle"] == "post" and k["motion"] == "M/Sequence/hit"
+    # the post's voxel row starts at y = 1.175 (64 voxels of 25 mm): the sphere centre is 40 mm before it
+    assert k["position"] == pytest.approx([1.4, 1.135, 0.8], abs=1e-9)
+    assert k["motion_distance"] == pytest.approx(0.335, abs=1e-9)
