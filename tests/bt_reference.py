@@ -1364,9 +1364,48 @@ def language(lts: Lts, k: int) -> set[Execution]:
     return out
 
 
-def first_difference(a: Lts, b: Lts, k: int) -> str | None:
+class Snap:
+    """Positions within ``tol`` metres of one seen before become that one, so that labels compare exactly.
+
+    The contract rounds positions to 1e-9 m, but a model that merges configurations within 1e-9 keeps one
+    representative, which may round to the next 1e-9 (seen: 0.180000001 for 0.18); distinct poses here are
+    millimetres apart, so a tolerance of 1e-8 m tells them apart and absorbs the flip."""
+
+    def __init__(self, tol: float = 1e-8) -> None:
+        self.tol = tol
+        self.cells: dict[tuple[int, ...], list[tuple[float, ...]]] = {}
+        self.largest = 0.0   # the largest distance absorbed, metres
+
+    def __call__(self, p: tuple[float, ...]) -> tuple[float, ...]:
+        cell = tuple(int(np.floor(x / self.tol)) for x in p)
+        for near in self._around(cell):
+            for q in self.cells.get(near, ()):
+                d = max(abs(x - y) for x, y in zip(p, q, strict=True))
+                if d <= self.tol:
+                    self.largest = max(self.largest, d)
+                    return q
+        self.cells.setdefault(cell, []).append(p)
+        return p
+
+    @staticmethod
+    def _around(cell: tuple[int, ...]) -> Iterator[tuple[int, ...]]:
+        if not cell:
+            yield ()
+            return
+        for rest in Snap._around(cell[1:]):
+            for d in (-1, 0, 1):
+                yield (cell[0] + d,) + rest
+
+    def label(self, label: Label) -> Label:
+        obs, final = label
+        return ((obs[0], self(obs[1])), final) if obs is not None else label
+
+
+def first_difference(a: Lts, b: Lts, k: int, snap: Snap | None = None) -> str | None:
     """None if ``a`` and ``b`` have the same executions up to ``k`` ticks, else the shortest difference in
-    words. Breadth first over pairs of state sets (the subset construction), so merged states cost once."""
+    words. Breadth first over pairs of state sets (the subset construction), so merged states cost once.
+    snap: positions are compared through it (default: a new :class:`Snap` of 1e-8 m)."""
+    snap = snap or Snap()
     level: list[tuple[frozenset[Hashable], frozenset[Hashable], tuple[Label, ...]]] = [
         (frozenset([a.start]), frozenset([b.start]), ())]
     seen: set[tuple[frozenset[Hashable], frozenset[Hashable]]] = set()
@@ -1381,7 +1420,7 @@ def first_difference(a: Lts, b: Lts, k: int) -> str | None:
             for states, labels, lts in ((sa, la, a), (sb, lb, b)):
                 for s in states:
                     for label, t in lts.next(s):
-                        labels.setdefault(label, set()).add(t)
+                        labels.setdefault(snap.label(label), set()).add(t)
             if la.keys() != lb.keys():
                 only_a = sorted(map(repr, la.keys() - lb.keys()))
                 only_b = sorted(map(repr, lb.keys() - la.keys()))
@@ -1395,14 +1434,24 @@ def first_difference(a: Lts, b: Lts, k: int) -> str | None:
     return None
 
 
-def is_run(lts: Lts, run: list[Label]) -> bool:
-    """Whether the label sequence ``run`` is a path of ``lts`` from its start."""
-    states = {lts.start}
-    for label in run:
-        states = {t for s in states for lab, t in lts.next(s) if lab == label}
-        if not states:
-            return False
-    return True
+def is_run(lts: Lts, run: list[Label], tol: float = 0.0) -> float | None:
+    """Whether the label sequence ``run`` is a path of ``lts`` from its start: None if not, else the largest
+    position difference, metres, along the best-matching paths (0 when positions must be equal, ``tol`` = 0).
+    Events and final statuses always match exactly."""
+    states = {lts.start: 0.0}
+    for (obs, final) in run:
+        nxt: dict[Hashable, float] = {}
+        for s, dev in states.items():
+            for (o, f), t in lts.next(s):
+                if f != final or (o is None) != (obs is None) or (o is not None and o[0] != obs[0]):
+                    continue
+                d = 0.0 if o is None else float(np.max(np.abs(np.subtract(o[1], obs[1])), initial=0.0))
+                if d <= tol:
+                    nxt[t] = min(nxt.get(t, np.inf), max(dev, d))
+        if not nxt:
+            return None
+        states = nxt
+    return min(states.values())
 
 
 def random_run(spec: BehaviourSpec, rng: np.random.Generator, ticks: int) -> list[Label]:

@@ -536,7 +536,33 @@ def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks:
     rng = np.random.default_rng(seed)
     for _ in range(runs):
         r = R.random_run(spec, rng, ticks)
-        assert R.is_run(model, r), f"seed {seed}: a random run of {len(r)} ticks is no path of the model"
+        # positions within 1e-8 m: the model's representative of merged configurations may round the other
+        # way at 1e-9 (R.Snap); the events and statuses match exactly
+        drift = R.is_run(model, r, tol=1e-8)
+        assert drift is not None, f"seed {seed}: a random run of {len(r)} ticks is no path of the model"
+
+
+def test_snap_absorbs_the_rounding_flip_only():
+    snap = R.Snap()
+    assert snap((0.18, 0.08, 0.0)) == (0.18, 0.08, 0.0)
+    assert snap((0.180000001, 0.080000001, 0.0)) == (0.18, 0.08, 0.0)   # seen in the model (seed 10577)
+    assert snap((0.180001, 0.08, 0.0)) == (0.180001, 0.08, 0.0)
+    assert snap.largest == pytest.approx(1e-9)
+
+
+def test_long_runs_through_merged_positions(tmp_path):
+    # seed 10577 (depth 5): after 71 ticks of halted and restarted motions the model's position representative
+    # rounded to 0.180000001 where the interpreter has 0.18 (at 37249e7); within 1e-8 m every run of 1000 ticks
+    # is a path, and the positions never differ by more than that rounding
+    case = bt_random.random_case(10577, depth=5, max_nodes=30)
+    spec = case.spec(tmp_path)
+    model = model_lts(compile_behaviour(spec))
+    rng = np.random.default_rng(10577)
+    run = R.random_run(spec, rng, 200)
+    drift = R.is_run(model, run, tol=1e-8)
+    assert drift is not None and drift <= 1e-9 + 1e-15
+    for _ in range(3):
+        assert R.is_run(model, R.random_run(spec, rng, 1000), tol=1e-8) is not None
 
 
 @pytest.mark.parametrize("seed", range(400))
