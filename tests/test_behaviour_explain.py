@@ -74,3 +74,13 @@ def test_motion_distance_from_where_the_motion_started():
     assert d == pytest.approx(0.15) and j == 2
     d, j = motion_distance(steps, 1, [0.05, 0.0, 0.0])
     assert d == pytest.approx(0.05) and j == 0
+
+
+def test_a_retry_after_a_failure(tmp_path):
+    # a protective stop (motion_failure = "anywhere"): the approach failed, the retry runs it again from there
+    t = tree(tmp_path, '<RetryUntilSuccessful num_attempts="3"><Sequence name="grasp">'
+                       '<MoveL name="down" target="pick"/><CloseGripper/></Sequence></RetryUntilSuccessful>')
+    base = "M/RetryUntilSuccessful/grasp"
+    events = [ev(f"{base}/down", "RUNNING", 0), ev(f"{base}/down", "FAILURE", 1), ev(f"{base}/down", "RUNNING", 1)]
+    assert branch_words(events, t, f"{base}/down") == \
+        "down failed, so RetryUntilSuccessful tried again, so Sequence 'grasp' ran MoveL 'down'"

@@ -27,8 +27,8 @@ def _label(n: BtNode) -> str:
 def motion_run(events: Sequence[dict], motion: str) -> int | None:
     """Index of the event where the last run of ``motion`` (a node path) started, or None if it never ran.
 
-    A run is the streak of consecutive ticks in which the motion returned RUNNING (a halt or its end breaks it);
-    the events of one tick share their ``pose``."""
+    A run is the streak of consecutive ticks in which the motion returned RUNNING (a halt or its end breaks it,
+    also an end and a new start in one tick, as under a retry); the events of one tick share their ``pose``."""
     ticks: list[list[int]] = []
     for i, e in enumerate(events):
         if ticks and events[ticks[-1][0]]["pose"] == e["pose"]:
@@ -43,6 +43,8 @@ def motion_run(events: Sequence[dict], motion: str) -> int | None:
                 continue  # after the run (the motion's last tick may be followed by others)
             break
         start = mine[0]
+        if any(events[i]["node"] == motion and events[i]["status"] != "RUNNING" for i in t if i < start):
+            break  # it ended (failed, succeeded) and started again in this tick
     return start
 
 
@@ -75,6 +77,11 @@ def branch_words(events: Sequence[dict], tree: BtNode, motion: str, target: str 
             cond = a.children[0]
             reasons.insert(0, _with(cond, "succeeded" if k == 1 else "failed", before))
             ran_by = ran_by or a
+        elif a.kind == "RetryUntilSuccessful":
+            # a failure inside it in the motion's first tick: the retry ticked its child again in that tick
+            failed = [e for e in before if e["status"] == "FAILURE" and e["node"].startswith(a.path + "/")]
+            if failed:
+                reasons.insert(0, f"{failed[-1]['node'].rsplit('/', 1)[-1]} failed, so {_label(a)} tried again")
         child = a
     head = ran_by or parent.get(m.path)
     shown = _label(m) + (f" ({target})" if target else "")
