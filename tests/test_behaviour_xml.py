@@ -104,6 +104,18 @@ def test_main_argument_picks_the_tree(tmp_path):
         load_tree(f, "C")
 
 
+def test_literal_ports_as_btcpp_stores_them(tmp_path):
+    f = tmp_path / "lit.xml"
+    f.write_text('<root BTCPP_format="4" main_tree_to_execute="M">\n'
+                 '<BehaviorTree ID="M"><SubTree ID="S" a="-7" b="+7" c=" 7" d="true" e="pick"/></BehaviorTree>\n'
+                 '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>\n</root>\n')
+    init = load_tree(f).attrs["_init"]
+    # std::from_chars reads "-7" as an int, "+7" and " 7" not (strings then); true/false are bools here
+    assert init == "S.a := -7; S.b := '+7'; S.c := ' 7'; S.d := true; S.e := 'pick'"
+    assert parse_script(init, "lit.xml", 2).run({})[1] == {"S.a": -7, "S.b": "+7", "S.c": " 7", "S.d": True,
+                                                             "S.e": "pick"}
+
+
 def test_two_subtrees_with_one_name_get_distinct_entries(tmp_path):
     f = tmp_path / "dup.xml"
     f.write_text('<root BTCPP_format="4" main_tree_to_execute="M">\n'
@@ -170,6 +182,12 @@ def write(tmp_path, body, models=""):
     ('<BehaviorTree ID="M">\n<SubTree ID="S" n="40000"/>\n</BehaviorTree>\n'
      '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>', 3, "port n='40000': outside -32768..32767"),
     ('<include/>\n<BehaviorTree ID="M"><AlwaysSuccess/></BehaviorTree>', 2, "<include> needs a path attribute"),
+    ('<BehaviorTree ID="M">\n<SubTree ID="S" speed="0.5"/>\n</BehaviorTree>\n'
+     '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>', 3, "port speed='0.5': a real number, outside the subset"),
+    ('<BehaviorTree ID="M">\n<SubTree ID="S" speed="-1e3"/>\n</BehaviorTree>\n'
+     '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>', 3, "port speed='-1e3': a real number"),
+    ('<BehaviorTree ID="M">\n<SubTree ID="S" speed="NaN"/>\n</BehaviorTree>\n'
+     '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>', 3, "port speed='NaN': a real number"),
     ('<BehaviorTree ID="M">\n<SubTree ID="S" __shared_blackboard="true"/>\n</BehaviorTree>\n'
      '<BehaviorTree ID="S"><AlwaysSuccess/></BehaviorTree>', 3, "__shared_blackboard is BehaviorTree.CPP v3"),
 ])

@@ -343,13 +343,16 @@ class _Expander:
 
     def literal(self, el: _Element, port: str, v: str) -> str:
         """A literal port value as a script literal (BehaviorTree.CPP stores ints as ints, other text as text)."""
-        if re.fullmatch(r"[+-]?\d+", v.strip()):
+        if re.fullmatch(r"-?\d+", v):  # std::from_chars: no sign but '-', no spaces
             i = int(v)
             if not INT_MIN <= i <= INT_MAX:
                 raise self.fail(el, f"port {port}={v!r}: outside {INT_MIN}..{INT_MAX}")
             return str(i)
         if v in ("true", "false"):
             return v
+        # what std::from_chars reads as a double (BehaviorTree.CPP then stores a double)
+        if re.fullmatch(r"-?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf|infinity|nan(\([A-Za-z0-9_]*\))?)", v, re.I):
+            raise self.fail(el, f"port {port}={v!r}: a real number, outside the subset (ints only)")
         if "'" in v:
             raise self.fail(el, f"port {port}={v!r}: a quote cannot be in a string value")
         return f"'{v}'"
