@@ -104,6 +104,13 @@ def test_main_argument_picks_the_tree(tmp_path):
         load_tree(f, "C")
 
 
+def test_attributes_that_are_not_ports_stay_as_written(tmp_path):
+    f = write(tmp_path, '<BehaviorTree ID="M"><SubTree ID="S" g="{x}"/></BehaviorTree>\n'
+                        '<BehaviorTree ID="S"><MoveL target="{g}" _description="{not a name}" _uid="{7}"/>'
+                        '</BehaviorTree>')
+    assert load_tree(f).children[0].attrs == {"target": "{x}", "_description": "{not a name}", "_uid": "{7}"}
+
+
 def test_literal_ports_as_btcpp_stores_them(tmp_path):
     f = tmp_path / "lit.xml"
     f.write_text('<root BTCPP_format="4" main_tree_to_execute="M">\n'

@@ -288,7 +288,7 @@ class _Expander:
                 if not _NAME.match(v.removeprefix("@")):
                     raise self.fail(el, f"output_key={v!r} is not a blackboard name")
                 attrs[a] = scope.resolve(v)
-            elif _is_pointer(v):
+            elif _is_pointer(v) and a[:1].isalpha():  # a port (BehaviorTree.CPP: IsAllowedPortName)
                 attrs[a] = self.pointer(el, a, v, scope)
             else:
                 attrs[a] = v
