@@ -13,7 +13,9 @@ each from the start (:func:`executions`) or from a saved state (:func:`tick_succ
 
 The observable (the contract of issue 12): a tick is (its leaf events ``((path, status), ...)`` in tick order,
 the robot position after it, rounded to 1e-9 m); an execution is its ticks up to the one in which the root
-returns SUCCESS or FAILURE, with that status (None when cut at the bound).
+returns SUCCESS or FAILURE (or SKIPPED), with that status (None when cut at the bound). :func:`first_difference`
+compares two systems' executions up to a bound, positions within 1e-8 m (:class:`Snap`); :func:`is_run` checks
+one long run.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ Execution = tuple[tuple[Tick, ...], str | None]        # (ticks, the root's fina
 
 
 class NeverEnds(Exception):
-    """A tick that never returns (a loop with no end inside one tick, docs/behaviour.md "Ticks that never end")."""
+    """A tick that would never return: a guard only, since the wake-up of Repeat / RetryUntilSuccessful ends a
+    tick at every instant cycle (docs/behaviour.md "Wake-up"), so no supported tree loops inside one tick."""
 
 
 class Oracle(Protocol):
