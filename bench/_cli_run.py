@@ -36,8 +36,12 @@ def verify(scenario: Path, *, backend: str, base: int, max_res: int, timeout: fl
         try:
             out, err = p.communicate(timeout=timeout + GRACE)
         except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.communicate()
+            os.killpg(p.pid, signal.SIGTERM)   # a profiled run writes its profile on SIGTERM (bench/_profile.py)
+            try:
+                p.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.communicate()
             return {"verdict": "timeout", "wall_s": round(timeout + GRACE, 1), "peak_mb": "", "report": None,
                     "note": f"killed after {timeout + GRACE:.0f} s"}
         peak_mb: float | str = ""

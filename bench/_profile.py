@@ -18,6 +18,19 @@ from pathlib import Path
 from _cli_run import summary, verify  # bench/ is on sys.path when run as a script
 
 
+#: the CLI under cProfile; SIGTERM (the bench's kill past the time limit) still writes the profile
+RUN = """import cProfile, signal, sys
+from voxcegar.core.cli import main
+signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+prof = cProfile.Profile()
+try:
+    code = prof.runcall(main, sys.argv[2:])
+finally:
+    prof.dump_stats(sys.argv[1])
+sys.exit(code)
+"""
+
+
 def top(prof: Path, key: str, n: int) -> str:
     out = io.StringIO()
     pstats.Stats(str(prof), stream=out).strip_dirs().sort_stats(key).print_stats(n)
@@ -36,7 +49,8 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=15)
     ap.add_argument("--prof", type=Path, default=Path("/tmp/voxcegar-bench.prof"))
     args = ap.parse_args()
-    prefix = [sys.executable, "-m", "cProfile", "-o", str(args.prof), "-m", "voxcegar.core.cli"]
+    prefix = [sys.executable, "-c", RUN, str(args.prof)]
+    args.prof.unlink(missing_ok=True)  # a stale profile must not pass for this run's own
     r = verify(args.scenario, backend=args.backend, base=args.base, max_res=args.max, timeout=args.timeout,
                refine=args.refine, prefix=prefix)
     print(f"{args.scenario.name} {args.backend} base {args.base} max {args.max}: {r['verdict']}, "
