@@ -34,11 +34,23 @@ def _check_int64(model: Model) -> None:
                                     "its 64-bit arithmetic")
 
 
+def _batch_end(reach: Exploration, checked: int, width: int) -> int:
+    """The end of the next batch of layers from ``checked`` when every layer is known (as the layered loop
+    would cut it: the first layer at which states x invariant inputs reach _CHUNK, included)."""
+    while reach.extend():
+        pass
+    sizes = reach.layer_sizes()
+    if checked >= len(sizes):
+        return checked
+    cum = np.cumsum(sizes[checked:]) * width
+    return min(len(sizes), checked + int(np.searchsorted(cum, _CHUNK)) + 1)
+
+
 class ExplicitBackend(Backend):
     name = "explicit"
     description = "breadth-first explicit-state search in numpy (complete, shortest counterexamples)"
     capabilities = frozenset({"proof", "shortest", "inputs", "choice"})
-    preferred_encoding = "table"
+    preferred_encoding = "touched"
     options = {
         "state_limit": (int, 5_000_000, "stop with UNKNOWN after this many reachable states"),
         "input_limit": (int, 5_000_000, "refuse models whose inputs have more combined values"),
@@ -82,7 +94,14 @@ class ExplicitBackend(Backend):
             # gather layers until a batch is large enough (or the exploration ends)
             batch_n = 0
             end = checked
-            while batch_n < _CHUNK:
+            if reach.whole:  # every layer is known: the batch ends where the layers' sizes add up
+                end = _batch_end(reach, checked, inv_grid.size)
+                if reach.explored > self.opts["state_limit"]:
+                    return self._unknown(f"state limit {self.opts['state_limit']} reached at depth {end}",
+                                         t0, reach.explored)
+                if timeout is not None and time.perf_counter() - t0 > timeout:
+                    return self._unknown(f"timeout after {timeout:g} s at depth {end}", t0, reach.explored)
+            while batch_n < _CHUNK and not reach.whole:
                 if end == len(reach.layers) and not reach.extend():
                     break
                 batch_n += int(reach.layers[end].size) * inv_grid.size
@@ -99,9 +118,12 @@ class ExplicitBackend(Backend):
                                    seconds=time.perf_counter() - t0,
                                    stats={"states": reach.explored, "depth": len(reach.layers) - 1,
                                           "reused_exploration": reused})
-            part = reach.layers[checked:end]
-            keys = np.concatenate(part)
-            layer_of = np.repeat(np.arange(checked, end), [len(p) for p in part])
+            if reach.whole:
+                keys, layer_of = reach.flat(checked, end)
+            else:
+                part = reach.layers[checked:end]
+                keys = np.concatenate(part)
+                layer_of = np.repeat(np.arange(checked, end), [len(p) for p in part])
             hit = self._violations(model, keys, layer_of, decode, inv_grid)
             if hit is not None:
                 return self._trace(model, hit, reach, inv_grid, t0, reused)
@@ -143,22 +165,20 @@ class ExplicitBackend(Backend):
             chain.append((p, i))
         # after reversing, chain[j] = (state j, index of the next-input that leads from it to state j + 1)
         chain.reverse()
-        states = [k for k, _ in chain]
-        via = [i for _, i in chain[:-1]]
-        steps = []
-        for j, k in enumerate(states):
-            vals = {v: int(c[0]) for v, c in decode(np.array([k], dtype=np.int64)).items()}
-            inputs = {n: model.inputs[n].span()[0] for n in model.inputs}
-            if j < len(via):
-                inputs.update({n: int(nxt_grid.cols[n][via[j]]) for n in nxt_grid.names})
-            else:
-                inputs.update({n: int(inv_grid.cols[n][inv_idx]) for n in inv_grid.names})
-            vals.update(inputs)
-            steps.append(vals)
-        env = {n: np.int64(v) for n, v in steps[-1].items()}
+        states = np.array([k for k, _ in chain], dtype=np.int64)
+        via = np.array([i for _, i in chain[:-1]], dtype=np.int64)
+        # the whole run as columns, decoded at once (a long motion's trace has a step per pose)
+        cols = dict(decode(states))
+        for n in model.inputs:
+            cols[n] = np.full(len(states), model.inputs[n].span()[0], dtype=np.int64)
+        for n in nxt_grid.names:
+            cols[n][:-1] = nxt_grid.cols[n][via]
+        for n in inv_grid.names:
+            cols[n][-1] = inv_grid.cols[n][inv_idx]
+        env = {n: np.int64(c[-1]) for n, c in cols.items()}
         violated = next(n for n, e in model.invariants.items() if not bool(evaluate(e, env, model)))
-        assert len(steps) == depth + 1
-        return CheckResult(Verdict.UNSAFE, self.name, trace=Trace(steps, violated),
+        assert len(states) == depth + 1
+        return CheckResult(Verdict.UNSAFE, self.name, trace=Trace(columns=cols, invariant=violated),
                            seconds=time.perf_counter() - t0,
                            stats={"states": explored, "depth": depth, "reused_exploration": reused})
 

@@ -128,8 +128,8 @@ class SphereBody(Body):
     def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
                       voxel_size: float, steps: set[int] | None = None,
                       segments: list[str] | None = None) -> Contact | None:
-        del steps, segments  # exact and cheap for spheres: the whole run; the gripper carries nothing
-        return first_contact(run, self.spheres, clearance, occupancy, translate, voxel_size)
+        del segments  # the gripper carries nothing
+        return first_contact(run, self.spheres, clearance, occupancy, translate, voxel_size, steps)
 
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
                     translate: np.ndarray, voxel_size: float, segment: str | None = None) -> tuple[float, tuple[int, int, int]]:

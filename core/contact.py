@@ -155,17 +155,21 @@ def solid_voxels_near(occupancy: np.ndarray, translate: np.ndarray, voxel_size: 
 
 
 def first_contact(centres: np.ndarray, spheres: Sequence[tuple[Sequence[float], float]], clearance: float,
-                  occupancy: np.ndarray, translate: np.ndarray, voxel_size: float) -> Contact | None:
+                  occupancy: np.ndarray, translate: np.ndarray, voxel_size: float,
+                  steps: set[int] | None = None) -> Contact | None:
     """The first contact of a run whose pose points (k, 3) metres are ``centres``, or None.
 
     The run starts at ``centres[0]`` and moves straight to each next one. ``spheres`` are
     (offset (3,) metres, radius metres); the robot translates, so sphere s is at centre + offset_s.
     A contact is a distance from a sphere centre to a closed SOLID voxel box of at most
-    radius + clearance; voxels outside the grid are free.
+    radius + clearance; voxels outside the grid are free. ``steps``: search only these steps (k: the step
+    into pose k, 0 the start pose), the caller having shown that the others hold no contact.
     """
     centres = np.asarray(centres, dtype=float).reshape(-1, 3)
     translate = np.asarray(translate, dtype=float)
     for k in range(len(centres)):
+        if steps is not None and k not in steps:
+            continue
         a = centres[k - 1] if k > 0 else centres[0]
         b = centres[k]
         best: tuple[float, float, int, tuple[int, int, int], float] | None = None

@@ -28,7 +28,8 @@ class Counterexample:
     contact     : the first exact contact along the run against the Max grid, or None (spurious)
     """
 
-    steps: list[dict[str, Any]]
+    poses: np.ndarray             # (k,) int, the run's pose ids
+    graph: PoseGraph              # what the ids mean (existing ids never change: steps can be made later)
     probe_voxel: tuple[int, int, int]
     leaf: Leaf
     leaf_box: tuple[list[float], list[float]]
@@ -36,14 +37,23 @@ class Counterexample:
     invariant: str = "no_collision"
     sphere: int = 0  # which of the gripper's spheres the probe belonged to
     contact: Contact | None = None
+    _steps: list[dict[str, Any]] | None = field(default=None, repr=False)
+
+    @property
+    def steps(self) -> list[dict[str, Any]]:
+        """Per state, {pose, segment, position (metres)[, joints]}: made when first asked for (the loop
+        needs only the poses of each spurious run; the report the steps of the last)."""
+        if self._steps is None:
+            self._steps = step_dicts(self.graph, self.poses.tolist())
+        return self._steps
 
     @property
     def length(self) -> int:
-        return len(self.steps)
+        return len(self.poses)
 
     @property
     def pose(self) -> int:
-        return int(self.steps[-1]["pose"])
+        return int(self.poses[-1])
 
     @property
     def real(self) -> bool:
@@ -53,10 +63,22 @@ class Counterexample:
 
 def step_dict(graph: PoseGraph, p: int) -> dict[str, Any]:
     """One step of a run as the report gives it: pose id, segment, position (metres), an arm's joints."""
-    out: dict[str, Any] = {"pose": p, "segment": graph.segment_names[int(graph.segment_of[p])],
-                           "position": [round(float(v), 6) for v in graph.positions[p]]}
-    if graph.joints is not None:
-        out["joints"] = [round(float(v), 9) for v in graph.joints[p]]
+    return step_dicts(graph, [p])[0]
+
+
+def step_dicts(graph: PoseGraph, poses: list[int]) -> list[dict[str, Any]]:
+    """:func:`step_dict` of each pose of a run, at once (a long motion's run has a step per pose)."""
+    idx = np.asarray(poses, dtype=np.int64)
+    names = graph.segment_names
+    segs = graph.segment_of[idx].tolist()
+    pos = np.round(graph.positions[idx], 6).tolist()
+    jnt = np.round(graph.joints[idx], 9).tolist() if graph.joints is not None else None
+    out = []
+    for k, p in enumerate(idx.tolist()):
+        d: dict[str, Any] = {"pose": p, "segment": names[segs[k]], "position": pos[k]}
+        if jnt is not None:
+            d["joints"] = jnt[k]
+        out.append(d)
     return out
 
 
@@ -66,19 +88,17 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
 
     ``shortest``: the backend gives shortest counterexamples (then only the run's last step is searched)."""
     pose_var = model.meta["pose_var"]
-    steps: list[dict[str, Any]] = []
-    for s in trace.steps:
-        p = int(s[pose_var])
-        steps.append(step_dict(graph, p))
-    env = {n: np.int64(v) for n, v in trace.steps[-1].items()}
+    run = trace.columns([pose_var])[pose_var].astype(np.int64)
+    last = trace.last()
+    env = {n: np.int64(v) for n, v in last.items()}
     probe = tuple(int(evaluate(model.defines[n], env, model)) for n in model.meta["probe_voxel"])
     leaf = abstraction.leaf_of(probe)  # type: ignore[arg-type]
-    cex = Counterexample(steps, probe, leaf, abstraction.box(leaf), invariant=trace.invariant)  # type: ignore[arg-type]
+    cex = Counterexample(run, graph, probe, leaf, abstraction.box(leaf), invariant=trace.invariant)  # type: ignore[arg-type]
     sph = model.meta.get("sphere_input")
-    cex.sphere = int(trace.steps[-1][sph]) if sph else 0
+    cex.sphere = int(last[sph]) if sph else 0
     cex.max_voxels = stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy)
     g = abstraction.grid
-    poses = [int(st["pose"]) for st in steps]
+    poses = run.tolist()
 
     def contact_of(run: list[int]) -> Contact | None:
         # a step between two poses whose inflated spheres touch no SOLID Max voxel has no contact (the
@@ -89,12 +109,13 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
         else:
             near = set(touching_solid(stencil, g.occupancy, run))
             steps = {k for k, p in enumerate(run) if p in near or (k > 0 and run[k - 1] in near)}
+        segs = np.asarray(graph.segment_names, dtype=object)[graph.segment_of[run]].tolist()
         return body.first_contact(graph.configs[run], stencil.clearance, g.occupancy, g.translate, g.voxel_size,
-                                  steps, [graph.segment_names[int(graph.segment_of[q])] for q in run])
+                                  steps, segs)
 
     cex.contact = contact_of(poses)
-    if cex.contact is not None and cex.contact.step < len(steps) - 1:
-        cex.steps = steps[: cex.contact.step + 1]  # a non-shortest trace: the run ends at its first contact
+    if cex.contact is not None and cex.contact.step < len(run) - 1:
+        cex.poses = run[: cex.contact.step + 1]  # a non-shortest trace: the run ends at its first contact
     if cex.contact is None:
         # the last pose's inflated sphere also covers half of each step out of it: every run through
         # the pose goes on along one of them, so a contact there is a real contact of a longer run
@@ -104,11 +125,11 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
                 continue
             c = contact_of([cex.pose, q])  # the run before has no contact: only this step is new
             if c is not None and c.step == 1 and (best is None or (c.fraction, q) < best[:2]):
-                c.step = len(steps)  # as a step of the whole run
+                c.step = len(run)  # as a step of the whole run
                 best = (c.fraction, q, c)
         if best is not None:
             q, cex.contact = best[1], best[2]
-            cex.steps = steps + [step_dict(graph, q)]
+            cex.poses = np.append(run, q)
     return cex
 
 

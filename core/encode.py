@@ -158,7 +158,17 @@ def register_encodings(register):
 
 
 def successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
-    """next(pose) as one option per branch index (the choice is nondeterministic)."""
+    """next(pose) as one option per branch index (the choice is nondeterministic); kept per graph until its
+    version changes (the loop builds a model per check, the behaviour changes only by motion refinement)."""
+    kept = getattr(graph, "_next_kept", None)  # on the graph itself: a copy starts without it
+    if kept is not None and kept[0] == graph.version:
+        return kept[1]
+    out = _successor_expr(graph)
+    graph._next_kept = (graph.version, out)  # type: ignore[attr-defined]
+    return out
+
+
+def _successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
     pose = Var("pose")
     fan = max(len(s) for s in graph.successors)
     special = [(p, s) for p, s in enumerate(graph.successors) if s != (p + 1,)]
@@ -239,13 +249,13 @@ def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, 
     pose = Var("pose")
     row = pose if S == 1 else Var("sph") * P + pose
     defines: dict[str, Expr] = {
-        "first": Lookup(tuple(int(v) for v in first), row, 0),
-        "count": Lookup(tuple(int(v) for v in count), row, 0),
+        "first": Lookup(tuple(first.tolist()), row, 0),
+        "count": Lookup(tuple(count.tolist()), row, 0),
         "entry": Var("first") + Var("k"),
     }
     for ax, a in enumerate("xyz"):
         col = vox[:, ax] if len(vox) else np.zeros(1, dtype=np.int64)
-        defines[f"v{a}"] = Lookup(tuple(int(v) for v in col), Var("entry"), 0)
+        defines[f"v{a}"] = Lookup(tuple(col.tolist()), Var("entry"), 0)
     defines["hit"] = Var("k").lt(Var("count"))
     model = Model(
         name=name,

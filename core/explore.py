@@ -22,6 +22,9 @@ from .model import Expr, Model, evaluate, reads
 
 # state spaces up to this size keep a visited bitmap; larger ones a set of keys
 BITMAP_STATES = 1 << 28
+# transitions (states x next-inputs x next-option combinations) up to this many are computed for every state
+# at once and searched in C (scipy), instead of layer by layer: a long motion has one layer per pose
+WHOLE_GRAPH_TRANSITIONS = 1 << 23
 
 
 def domain_values(t: Any) -> np.ndarray:
@@ -131,6 +134,18 @@ def successors(model: Model, space: StateSpace, keys: np.ndarray, grid: InputGri
     A value outside its variable's range is a ValueError, or with ``drop_escapes`` the
     transition is left out.
     """
+    succ, par, inp, _, escapes = successors_ordered(model, space, keys, grid)
+    if escapes and not drop_escapes:
+        raise ModelError(f"model {model.name}: next value of {escapes[0][1]} leaves its range")
+    return succ, par, inp
+
+
+def successors_ordered(model: Model, space: StateSpace, keys: np.ndarray, grid: InputGrid
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[tuple[np.ndarray, str]]]:
+    """(successor key, parent key, next-input index, option-combination index, escapes): the transitions from
+    ``keys`` that stay in range, in successor order (combination, then parent as given, then input), and per
+    (combination, variable) in that order where a next value leaves the variable's range, (the parent keys, the
+    variable's name)."""
     env: dict[str, Any] = {v: c[:, None] for v, c in space.decode(keys).items()}
     env.update({n: c[None, :] for n, c in grid.cols.items()})
     shape = (keys.size, grid.size)
@@ -139,14 +154,14 @@ def successors(model: Model, space: StateSpace, keys: np.ndarray, grid: InputGri
                 for o in model.next[v]] for v in space.names]
     pk = np.broadcast_to(keys[:, None], shape).ravel()
     ik = np.broadcast_to(np.arange(grid.size)[None, :], shape).ravel()
-    succ, par, inp = [], [], []
-    for combo in itertools.product(*per_var):
+    succ, par, inp, com = [], [], [], []
+    esc: list[tuple[np.ndarray, str]] = []
+    for j, combo in enumerate(itertools.product(*per_var)):
         ok = None
-        for i, (v, c) in enumerate(zip(space.names, combo, strict=True)):
+        for i, c in enumerate(combo):
             inside = (c >= space.lo[i]) & (c <= space.hi[i])
             if not inside.all():
-                if not drop_escapes:
-                    raise ModelError(f"model {model.name}: next value of {v} leaves its range")
+                esc.append((pk[~inside], space.names[i]))
                 ok = inside if ok is None else ok & inside
         cols = dict(zip(space.names, combo, strict=True))
         p, q = pk, ik
@@ -156,7 +171,8 @@ def successors(model: Model, space: StateSpace, keys: np.ndarray, grid: InputGri
         succ.append(space.encode(cols, p.size))
         par.append(p)
         inp.append(q)
-    return np.concatenate(succ), np.concatenate(par), np.concatenate(inp)
+        com.append(np.full(p.size, j, dtype=np.int64))
+    return np.concatenate(succ), np.concatenate(par), np.concatenate(inp), np.concatenate(com), esc
 
 
 class Exploration:
@@ -180,6 +196,65 @@ class Exploration:
         self._mark(init_keys)
         self.explored = int(init_keys.size)
         self.complete = False
+        self._ahead: list[np.ndarray] = []  # layers found by the whole-graph search, handed out by extend()
+        self._whole = False
+        self._sizes: np.ndarray | None = None
+        combos = int(np.prod([len(model.next[v]) for v in space.names])) if space.names else 1
+        if space.total * grid.size * combos <= WHOLE_GRAPH_TRANSITIONS:
+            self._whole_graph()
+
+    def _whole_graph(self) -> None:
+        """Every layer at once: the transitions of every state (reachable or not) in one vectorised pass, then
+        a breadth-first search in C. The parent of a state is the one the layered search would pick: the first
+        transition into it from the layer before, in successor order (option combination, parent key, input)."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        n = int(self.space.total)
+        keys = np.arange(n, dtype=np.int64)
+        succ, par, inp, combo, escapes = successors_ordered(self.model, self.space, keys, self.grid)
+        g = csr_matrix((np.ones(len(succ)), (par, succ)), shape=(n, n))
+        init = self.layers[0]
+        dist = dijkstra(g, unweighted=True, indices=init, min_only=True)
+        reached = np.isfinite(dist)
+        for from_keys, var in escapes:
+            if reached[from_keys].any() and not self.drop_escapes:
+                raise ModelError(f"model {self.model.name}: next value of {var} leaves its range")
+        depth = np.where(reached, dist, -1).astype(np.int64)
+        tree = (depth[par] >= 0) & (depth[succ] == depth[par] + 1)
+        s, p, i, c = succ[tree], par[tree], inp[tree], combo[tree]
+        order = np.lexsort((i, p, c, s))  # per target state, the first transition in successor order
+        s, p, i = s[order], p[order], i[order]
+        first = np.concatenate([[True], s[1:] != s[:-1]]) if len(s) else np.zeros(0, dtype=bool)
+        if self.parent is not None:
+            self.parent.update(zip(s[first].tolist(), zip(p[first].tolist(), i[first].tolist(), strict=True),
+                                   strict=True))
+        d_max = int(depth.max()) if n else 0
+        by_depth = np.argsort(depth, kind="stable")
+        bounds = np.searchsorted(depth[by_depth], np.arange(d_max + 2))
+        self._ahead = [by_depth[bounds[d]:bounds[d + 1]] for d in range(1, d_max + 1)]
+        self._ahead.reverse()  # popped from the end
+        self._whole = True
+        self._flat = by_depth[bounds[0]:]             # every reached key, by depth, sorted within a depth
+        self._flat_start = bounds[:-1] - bounds[0]    # where depth d starts in it
+        self._mark(self._flat)
+
+    def flat(self, first: int, end: int) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, depth of each) of the layers first..end-1 of a whole-graph search, without joining layers."""
+        a, b = int(self._flat_start[first]), int(self._flat_start[end]) if end < len(self._flat_start) \
+            else len(self._flat)
+        return self._flat[a:b], np.repeat(np.arange(first, end), np.diff(np.append(self._flat_start[first:end], b)))
+
+    @property
+    def whole(self) -> bool:
+        """Every layer was found at once (:meth:`extend` only hands them out)."""
+        return self._whole
+
+    def layer_sizes(self) -> np.ndarray:
+        """(len(layers),) int: states per layer found so far."""
+        if self._sizes is None or len(self._sizes) != len(self.layers):
+            self._sizes = np.array([len(x) for x in self.layers], dtype=np.int64)
+        return self._sizes
 
     @property
     def depth(self) -> int:
@@ -195,6 +270,14 @@ class Exploration:
     def extend(self) -> bool:
         """Add the next layer; False when the exploration is complete."""
         if self.complete:
+            return False
+        if self._ahead:
+            layer = self._ahead.pop()
+            self.explored += int(layer.size)
+            self.layers.append(layer)
+            return True
+        if self._whole:
+            self.complete = True
             return False
         succ, par, inp = successors(self.model, self.space, self.layers[-1], self.grid, self.drop_escapes)
         if self.visited_bits is not None:

@@ -21,7 +21,7 @@ strings (segment names, scenario names) never appear in a model, only in
 
 from __future__ import annotations
 
-import functools
+import hashlib
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -203,18 +203,69 @@ class Case(Expr):
     default: Expr
 
 
-@dataclass(frozen=True, eq=True)
 class Lookup(Expr):
-    """``table[index]`` for a constant integer table; ``default`` when out of range."""
+    """``table[index]`` for a constant integer table; ``default`` when out of range.
 
-    table: tuple[int, ...]
+    table : (n,) int, given as any integer sequence and kept as a read-only int64 array (tables can be large:
+            an entry per pose and sphere; a Python tuple of them was most of a large model's memory); tables
+            with values beyond int64 are kept as an object array. Equal by value; the hash digests the bytes
+            once."""
+
+    __slots__ = ("table", "index", "default", "_hash", "_array")
+    table: np.ndarray
     index: Expr
-    default: int = 0
+    default: int
+    _hash: int | None
+    _array: np.ndarray | None
 
-    @functools.cached_property
+    def __init__(self, table: Any, index: Expr, default: int = 0) -> None:
+        if isinstance(table, np.ndarray) and table.dtype == np.int64 and not table.flags.writeable:
+            arr = table
+        else:
+            try:
+                arr = np.array(table, dtype=np.int64).reshape(-1)
+            except OverflowError:
+                arr = np.array([int(v) for v in table], dtype=object)
+            arr.flags.writeable = False
+        object.__setattr__(self, "table", arr)
+        object.__setattr__(self, "index", index)
+        object.__setattr__(self, "default", int(default))
+        object.__setattr__(self, "_hash", None)
+        object.__setattr__(self, "_array", None)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Lookup is immutable")
+
+    def _digest(self) -> bytes:
+        t = self.table
+        data = t.tobytes() if t.dtype == np.int64 else repr(t.tolist()).encode()
+        return hashlib.blake2b(data, digest_size=16).digest()
+
+    def __hash__(self) -> int:
+        if self._hash is None:
+            object.__setattr__(self, "_hash", hash((Lookup, len(self.table), self._digest(), self.index,
+                                                    self.default)))
+        return self._hash  # type: ignore[return-value]
+
+    def __eq__(self, other: object) -> bool:
+        if self is other:
+            return True
+        if not isinstance(other, Lookup):
+            return NotImplemented
+        return (self.default == other.default and len(self.table) == len(other.table)
+                and hash(self) == hash(other) and self.index == other.index
+                and bool(np.array_equal(self.table, other.table)))
+
+    def __repr__(self) -> str:
+        head = ", ".join(str(v) for v in self.table[:4].tolist()) + (", ..." if len(self.table) > 4 else "")
+        return f"Lookup(table=({head}) [{len(self.table)}], index={self.index!r}, default={self.default})"
+
+    @property
     def array(self) -> np.ndarray:
-        """The table with ``default`` appended, as int64 (built once: tables can be large)."""
-        return np.asarray(self.table + (self.default,), dtype=np.int64)
+        """The table with ``default`` appended, as int64 (built once)."""
+        if self._array is None:
+            object.__setattr__(self, "_array", np.append(self.table, np.int64(self.default)).astype(np.int64))
+        return self._array  # type: ignore[return-value]
 
 
 TRUE = Const(True)
@@ -534,8 +585,10 @@ class Bounds:
             return min(p[0] for p in parts), max(p[1] for p in parts)
         if isinstance(x, Lookup):
             self(x.index)
-            vals = x.table + (x.default,)
-            return min(vals), max(vals)
+            t = x.table
+            if not len(t):
+                return x.default, x.default
+            return min(int(t.min()), x.default), max(int(t.max()), x.default)
         raise TypeError(f"no bounds for {x!r}")
 
 
@@ -566,11 +619,18 @@ def lookup_runs(x: Lookup, lo: int, hi: int) -> list[tuple[int, int, int]]:
     n = len(x.table)
     if lo < 0:
         add(lo, min(hi, -1), x.default)
-    for i in range(max(lo, 0), min(hi, n - 1) + 1):
-        add(i, i, x.table[i])
+    a, b = max(lo, 0), min(hi, n - 1)
+    if a <= b:  # the runs inside the table, found with numpy (tables can be long)
+        part = x.table[a:b + 1]
+        cut = np.flatnonzero(part[1:] != part[:-1]) + 1
+        starts = np.concatenate([[0], cut]).tolist()
+        ends = np.concatenate([cut - 1, [len(part) - 1]]).tolist()
+        vals = part[np.asarray(starts, dtype=np.int64)].tolist()
+        for s0, e0, v in zip(starts, ends, vals, strict=True):
+            add(a + s0, a + e0, int(v))
     if hi >= n:
         add(max(n, lo), hi, x.default)
-    return [(a, b, v) for a, b, v in runs]
+    return [(a_, b_, v_) for a_, b_, v_ in runs]
 
 
 def bounds(e: Expr, model: Model) -> tuple[int, int]:

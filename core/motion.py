@@ -72,6 +72,8 @@ class PoseGraph:
     successors: list[tuple[int, ...]]
     start: int
     joints: np.ndarray | None = None
+    #: bumped by every change of the poses or successors (what caches of the graph follow)
+    version: int = 0
 
     @property
     def n_poses(self) -> int:
@@ -141,6 +143,7 @@ class PoseGraph:
             n += len(t)
         self.positions = np.concatenate(pos)
         self.segment_of = np.concatenate(seg)
+        self.version += 1
         if self.joints is not None:
             self.joints = np.concatenate(jnt)
         return new

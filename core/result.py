@@ -36,16 +36,60 @@ class Proof(str, enum.Enum):  # noqa: UP042  (as Verdict)
     THRESHOLD = "completeness-threshold"  # a bound proved to cover every reachable state
 
 
-@dataclass
 class Trace:
-    """A backend's counterexample in the model's own terms."""
+    """A backend's counterexample in the model's own terms: per step the value of every state variable and
+    input, given as ``steps`` (one dict per step) or as ``columns`` (name -> (k,) int array, what a long run
+    keeps cheaply); each form is made from the other when first asked for."""
 
-    steps: list[dict[str, int]]   # state and input values per step
-    invariant: str                # the invariant violated at the last step
+    def __init__(self, steps: list[dict[str, int]] | None = None, invariant: str = "", *,
+                 columns: dict[str, np.ndarray] | None = None) -> None:
+        if (steps is None) == (columns is None):
+            raise ValueError("a trace is given by its steps or by its columns")
+        self._steps = steps
+        self._columns = columns
+        self.invariant = invariant  # the invariant violated at the last step
+
+    @property
+    def steps(self) -> list[dict[str, int]]:
+        if self._steps is None:
+            assert self._columns is not None
+            names = list(self._columns)
+            rows = np.stack([self._columns[n] for n in names], axis=1).tolist() if names else []
+            self._steps = [dict(zip(names, r, strict=True)) for r in rows]
+        return self._steps
+
+    def columns(self, names: list[str]) -> dict[str, np.ndarray]:
+        """name -> (k,) int64 values over the steps; KeyError naming a step without a value for a name."""
+        if self._columns is None or any(n not in self._columns for n in names):
+            cols = {}
+            for n in names:
+                try:
+                    cols[n] = np.array([int(s[n]) for s in self.steps], dtype=np.int64)
+                except KeyError:
+                    t = next(i for i, s in enumerate(self.steps) if n not in s)
+                    raise KeyError(t) from None
+            self._columns = {**(self._columns or {}), **cols}
+        return {n: self._columns[n] for n in names}
+
+    def last(self) -> dict[str, int]:
+        """The values at the last step."""
+        if self._steps is not None:
+            return self._steps[-1]
+        assert self._columns is not None
+        return {n: int(c[-1]) for n, c in self._columns.items()}
 
     @property
     def length(self) -> int:
-        return len(self.steps)
+        if self._steps is not None:
+            return len(self._steps)
+        assert self._columns is not None
+        return len(next(iter(self._columns.values()))) if self._columns else 0
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Trace) and (self.invariant, self.steps) == (other.invariant, other.steps)
+
+    def __repr__(self) -> str:
+        return f"Trace({self.length} steps, invariant={self.invariant!r})"
 
 
 @dataclass
@@ -77,11 +121,6 @@ class TraceError(BackendError):
     """A backend's trace does not replay on the model."""
 
 
-def _in_domain(model: Model, name: str, value: int) -> bool:
-    lo, hi = model.type_of(name).span()
-    return lo <= value <= hi
-
-
 def replay(model: Model, trace: Trace) -> Trace:
     """Check that ``trace`` is a genuine counterexample of ``model``; raise :class:`TraceError` if not.
 
@@ -92,35 +131,40 @@ def replay(model: Model, trace: Trace) -> Trace:
     """
     if trace.invariant not in model.invariants:
         raise TraceError(f"trace names unknown invariant {trace.invariant!r}")
-    if not trace.steps:
+    if not trace.length:
         raise TraceError("empty trace")
     inv = model.invariants[trace.invariant]
     names = list(model.state) + list(model.inputs)
-    for t, step in enumerate(trace.steps):
-        missing = [n for n in names if n not in step]
-        if missing:
-            raise TraceError(f"step {t}: no value for {', '.join(missing)}")
-        for n in names:
-            if not _in_domain(model, n, int(step[n])):
-                raise TraceError(f"step {t}: {n} = {step[n]} is outside its domain")
-    # evaluate every step at once: columns of values over the steps
-    cols = {n: np.array([int(s[n]) for s in trace.steps], dtype=np.int64) for n in names}
+    # every step at once: columns of values over the steps
+    try:
+        cols = trace.columns(names)
+    except KeyError as exc:
+        t = int(exc.args[0])
+        missing = [n for n in names if n not in trace.steps[t]]
+        raise TraceError(f"step {t}: no value for {', '.join(missing)}") from None
+    for n in names:
+        lo, hi = model.type_of(n).span()
+        out = (cols[n] < lo) | (cols[n] > hi)
+        if out.any():
+            t = int(np.argmax(out))
+            raise TraceError(f"step {t}: {n} = {int(cols[n][t])} is outside its domain")
     first = {n: c[0] for n, c in cols.items()}
     for v, opts in model.init.items():
         if not any(int(evaluate(o, first, model)) == first[v] for o in opts):
             raise TraceError(f"step 0: {v} = {first[v]} is not an initial value")
-    if len(trace.steps) > 1:
+    k = trace.length
+    if k > 1:
         prev = {n: c[:-1] for n, c in cols.items()}
         cache: dict[str, Any] = {}
         for v, opts in model.next.items():
-            ok = np.zeros(len(trace.steps) - 1, dtype=bool)
+            ok = np.zeros(k - 1, dtype=bool)
             for o in opts:
                 ok |= np.broadcast_to(evaluate(o, prev, model, cache), ok.shape) == cols[v][1:]
             if not ok.all():
                 t = int(np.argmin(ok)) + 1
                 raise TraceError(f"step {t}: {v} = {cols[v][t]} does not follow from step {t - 1}")
-    holds = np.broadcast_to(evaluate(inv, cols, model), (len(trace.steps),))
+    holds = np.broadcast_to(evaluate(inv, cols, model), (k,))
     if holds.all():
         raise TraceError(f"invariant {trace.invariant} holds at every step of the trace")
     t = int(np.argmin(holds))
-    return Trace(steps=[dict(s) for s in trace.steps[: t + 1]], invariant=trace.invariant)
+    return Trace(columns={n: c[: t + 1].copy() for n, c in cols.items()}, invariant=trace.invariant)
