@@ -89,7 +89,7 @@ class BmcBackend(Backend):
     description = ("pySMT bit-vector BMC with k-induction (simple paths) and a completeness "
                    "threshold; shortest counterexamples, any installed SMT solver")
     capabilities = frozenset({"proof", "shortest", "inputs", "choice"})
-    preferred_encoding = "boxes"
+    preferred_encoding = "touched"
     options = {
         "solver": (str, "z3", "pySMT solver name (z3, cvc5, msat, ... whichever is installed)"),
         "max_depth": (int, 100_000, "stop with UNKNOWN after checking this depth"),

@@ -68,7 +68,7 @@ class _SmvBackend(Backend):
     path_names: ClassVar[tuple[str, ...]]
     product: ClassVar[str]
     capabilities = frozenset({"proof", "inputs", "choice"})
-    preferred_encoding = "boxes"
+    preferred_encoding = "touched"
 
     # ---------------------------------------------------------- discovery
 

@@ -42,7 +42,7 @@ class Backend(ABC):
     #: what the backend can do, from CAPABILITIES (an instance may narrow it by its options)
     capabilities: ClassVar[frozenset[str]] = frozenset()
     #: environment encoding used when the user does not choose one
-    preferred_encoding: ClassVar[str] = "boxes"
+    preferred_encoding: ClassVar[str] = "touched"
     #: option name -> (type, default, help); the type is bool, int, float, str or a tuple of the
     #: allowed strings (a choice). Unknown options and values that do not convert are refused.
     options: ClassVar[dict[str, tuple[Any, Any, str]]] = {}

@@ -57,7 +57,7 @@ def test_csv_has_every_valid_cell_and_matches_direct_runs(collision_sweep):
         assert int(r["checks"]) == len(o.iterations), where
         assert int(r["refinements"]) == o.refinements, where
         assert int(r["length"]) == o.counterexample.length and int(r["pose"]) == o.counterexample.pose, where
-        assert r["backend"] == "explicit" and r["encoding"] == "table" and r["scenario"] == "collision.toml"
+        assert r["backend"] == "explicit" and r["encoding"] == "touched" and r["scenario"] == "collision.toml"
         assert 0 < float(r["seconds"]) <= float(r["wall_s"])
 
 
