@@ -1404,15 +1404,18 @@ class Snap:
         return ((obs[0], self(obs[1])), final) if obs is not None else label
 
 
-def first_difference(a: Lts, b: Lts, k: int, snap: Snap | None = None) -> str | None:
+def first_difference(a: Lts, b: Lts, k: int | None, snap: Snap | None = None) -> str | None:
     """None if ``a`` and ``b`` have the same executions up to ``k`` ticks, else the shortest difference in
     words. Breadth first over pairs of state sets (the subset construction), so merged states cost once.
-    snap: positions are compared through it (default: a new :class:`Snap` of 1e-8 m)."""
+    k None: no bound, until no new pair of state sets appears (finite systems only): the same executions of
+    every length. snap: positions are compared through it (default: a new :class:`Snap` of 1e-8 m)."""
     snap = snap or Snap()
     level: list[tuple[frozenset[Hashable], frozenset[Hashable], tuple[Label, ...]]] = [
         (frozenset([a.start]), frozenset([b.start]), ())]
     seen: set[tuple[frozenset[Hashable], frozenset[Hashable]]] = set()
-    for _ in range(k):
+    depth = 0
+    while level and (k is None or depth < k):
+        depth += 1
         nxt_level = []
         for sa, sb, prefix in level:
             if (sa, sb) in seen:

@@ -22,7 +22,9 @@ from voxcegar.core.behaviour.compile import CompiledBehaviour, compile_behaviour
 from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
 from voxcegar.core.behaviour.tree import BehaviourError
 from voxcegar.core.behaviour.xml import load_tree
+from voxcegar.core.scenario import load_scenario
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 # targets of the hand-worked trees, metres; at step 0.1: home -> a is 3 poses, a -> b 2, home -> c 2
 TARGETS = {"home": (0.0, 0.0, 0.0), "a": (0.3, 0.0, 0.0), "b": (0.3, 0.2, 0.0), "c": (0.0, 0.2, 0.0)}
 S, F, RUN, SKIP = "SUCCESS", "FAILURE", "RUNNING", "SKIPPED"
@@ -540,6 +542,18 @@ def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks:
         # way at 1e-9 (R.Snap); the events and statuses match exactly
         drift = R.is_run(model, r, tol=1e-8)
         assert drift is not None, f"seed {seed}: a random run of {len(r)} ticks is no path of the model"
+
+
+@pytest.mark.parametrize("name", ["collision", "near_miss", "safe", "interrupted"])
+def test_the_examples_have_the_same_executions_of_every_length(name):
+    # examples/pick_and_place_bt through the scenario (its own spec and compiled model): compared without a
+    # bound, until the subset construction saturates, so every execution of any length agrees
+    sc = load_scenario(EXAMPLES / "pick_and_place_bt" / f"{name}.toml")
+    model = model_lts(sc.behaviour)
+    assert R.first_difference(R.reference_lts(sc.behaviour_spec), model, None) is None
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        assert R.is_run(model, R.random_run(sc.behaviour_spec, rng, 600), tol=1e-8) is not None
 
 
 def test_snap_absorbs_the_rounding_flip_only():
