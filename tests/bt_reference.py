@@ -812,7 +812,9 @@ class Repeat(Decorator):
             prev = self.child.status
             s = self.child.execute_tick()
             if s == SUCCESS:
-                self.repeat_count += 1
+                # under -1 the count is never compared (and the C++ int would overflow): not kept, so that
+                # equal futures are equal states
+                self.repeat_count += cycles != -1
                 do_loop = self.repeat_count < cycles or cycles == -1
                 self.reset_child()
                 if prev == IDLE and do_loop:
@@ -856,7 +858,7 @@ class RetryUntilSuccessful(Decorator):
                 self.reset_child()
                 return SUCCESS
             if s == FAILURE:
-                self.try_count += 1
+                self.try_count += attempts != -1   # under -1 never compared, as Repeat's count
                 attempts = self.int_port("num_attempts")   # refreshed: a child may change it
                 do_loop = self.try_count < attempts or attempts == -1
                 self.reset_child()

@@ -544,7 +544,8 @@ def cross_check(seed: int, k: int, depth: int, max_nodes: int, runs: int, ticks:
         assert drift is not None, f"seed {seed}: a random run of {len(r)} ticks is no path of the model"
 
 
-@pytest.mark.parametrize("name", ["collision", "near_miss", "safe", "interrupted"])
+@pytest.mark.parametrize("name", ["collision", "near_miss", "safe",
+                                  pytest.param("interrupted", marks=pytest.mark.slow)])   # 4,281 states: 5 s
 def test_the_examples_have_the_same_executions_of_every_length(name):
     # examples/pick_and_place_bt through the scenario (its own spec and compiled model): compared without a
     # bound, until the subset construction saturates, so every execution of any length agrees
