@@ -15,6 +15,7 @@ from .geometry import Stencil
 from .model import Model, evaluate
 from .motion import PoseGraph
 from .result import Trace
+from .touched import poses_touching_solid, solid_voxels_at
 
 
 @dataclass
@@ -96,7 +97,9 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     cex = Counterexample(run, graph, probe, leaf, abstraction.box(leaf), invariant=trace.invariant)  # type: ignore[arg-type]
     sph = model.meta.get("sphere_input")
     cex.sphere = int(last[sph]) if sph else 0
-    cex.max_voxels = stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy)
+    # the SOLID Max voxels the model's own test touches at the pose: exact for per-row lists, probes else
+    cex.max_voxels = (solid_voxels_at(stencil, abstraction, cex.pose) if model.meta.get("layout") == "rows"
+                      else stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy))
     g = abstraction.grid
     poses = run.tolist()
 
@@ -107,7 +110,7 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
         if shortest:
             steps = {len(run) - 1}
         else:
-            near = set(touching_solid(stencil, g.occupancy, run))
+            near = set(poses_touching_solid(stencil, abstraction, np.asarray(run)).tolist())
             steps = {k for k, p in enumerate(run) if p in near or (k > 0 and run[k - 1] in near)}
         segs = np.asarray(graph.segment_names, dtype=object)[graph.segment_of[run]].tolist()
         return body.first_contact(graph.configs[run], stencil.clearance, g.occupancy, g.translate, g.voxel_size,

@@ -267,7 +267,7 @@ def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, 
         invariants={"no_collision": Not(Var("hit"))},
         meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
               "sphere_input": "sph" if S > 1 else None, "max_res": M, "encoding": encoding.name,
-              "entries": int(len(vox)),
+              "layout": "rows", "entries": int(len(vox)),
               "leaves_listed": int(len(np.unique(view.abstraction.leaf_res_of(vox) * (M ** 3) + (vox[:, 0] * M + vox[:, 1]) * M
                                                  + vox[:, 2]))) if len(vox) else 0},
     )

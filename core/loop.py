@@ -25,6 +25,7 @@ from .geometry import Stencil, union_rows
 from .grid import VoxelGrid
 from .model import size_of
 from .motion import MAX_POSES, PoseGraph, build_pose_graph
+from .touched import poses_touching_solid
 from .refine import RefineContext, RefinePlan, Refiner
 from .result import BackendError, CheckResult, Verdict, replay
 from .scenario import Scenario
@@ -328,7 +329,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             out.verdict = Verdict.UNSAFE
             return _finish(out, t0)
         if not at_max:
-            step, why = _structural(refiner, a, cex, stencil, it)
+            step, why = _structural(refiner, a, cex, stencil, it, rows)
             if step == "unknown":
                 return _finish(out, t0, reason=why)
             if step == "refined":
@@ -358,7 +359,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                                   "spheres": body.n_spheres})
                 out.cover_refinements += split
                 continue
-        moved = _refine_motion(problem, body, graph, stencil, envelope, cex, it, motion_tolerance, rows)
+        moved = _refine_motion(problem, body, graph, stencil, envelope, cex, it, motion_tolerance, rows, a)
         if isinstance(moved, NearMiss):
             if cex.pose in unresolved:
                 return _finish(out, t0, reason=moved.reason)
@@ -431,11 +432,11 @@ def _check(backend: Backend, model: Any, it: Iteration, remaining: float | None,
 
 
 def _structural(refiner: Refiner, a: Abstraction, cex: Counterexample, stencil: Stencil,
-                it: Iteration) -> tuple[str, str]:
+                it: Iteration, exact: bool = False) -> tuple[str, str]:
     """Ask the strategy and split what it names: ("refined", ""), ("unknown", why) when its plan is
     unusable, or ("real", why) when it says no structural refinement can free the hit."""
     try:
-        plan = refiner.plan(RefineContext(a, cex, stencil))
+        plan = refiner.plan(RefineContext(a, cex, stencil, exact))
     except Exception as exc:
         raise _plugin_error("plan", refiner, exc) from exc
     if not isinstance(plan, RefinePlan):
@@ -469,7 +470,8 @@ def _rebuild(problem: Problem, body: Body, graph: PoseGraph, old: Stencil, unres
 
 
 def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
-                   cex: Counterexample, it: Iteration, tolerance: float, rows: bool = False) -> np.ndarray | NearMiss:
+                   cex: Counterexample, it: Iteration, tolerance: float, rows: bool = False,
+                   abstraction: Abstraction | None = None) -> np.ndarray | NearMiss:
     """Behavioural refinement after a SOLID Max voxel was hit without an exact contact; returns the
     new envelope, or the near miss it cannot settle.
 
@@ -490,7 +492,10 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
         return envelope  # exact rows touch fewer voxels: the envelope stays a cover
     cfg = graph.configs
     h = body.inflation(cfg, graph.edges(), graph.n_poses)
-    hit_poses = _poses_touching_solid(stencil, occ)
+    # the steps at poses whose spheres touch a SOLID voxel (exactly: a step between two poses that touch none
+    # holds no contact, the inflation covers it)
+    hit_poses = (poses_touching_solid(stencil, abstraction) if abstraction is not None
+                 else _poses_touching_solid(stencil, occ))
     parts: dict[tuple[int, int], int | list[float]] = {}
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
     contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)

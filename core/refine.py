@@ -24,10 +24,15 @@ class RefineContext:
     abstraction: Abstraction
     counterexample: Counterexample
     stencil: Stencil
+    #: the model tests spheres exactly (per-row lists): "touches" means the exact test, not the probes
+    exact: bool = False
 
     def touched_solid_leaves(self, pose: int | None = None) -> list[Leaf]:
         """SOLID leaves the sphere touches at ``pose`` (default: the violating pose)."""
         p = self.counterexample.pose if pose is None else pose
+        if self.exact:
+            from .touched import solid_leaves_at
+            return solid_leaves_at(self.stencil, self.abstraction, p)
         vox = self.stencil.touched(p)
         return [leaf for leaf in self.abstraction.leaves_of(vox) if self.abstraction.value(leaf)]
 

@@ -89,6 +89,73 @@ def touching_pairs(centre: np.ndarray, lim: np.ndarray, leaf_lo: np.ndarray,
     return np.concatenate(rows_hit).astype(np.int64), np.concatenate(leaf_hit).astype(np.int64)
 
 
+def solid_voxels_touched(centre: np.ndarray, lim: np.ndarray, abstraction: Abstraction,
+                         rows_per_pass: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """The SOLID Max voxels each row touches (centre (n, 3) voxel units, squared reach (n,)), by the exact
+    test: (row (k,), voxel (k, 3)). Descends the OR-pyramid from Base, keeping per row only the SOLID cells
+    within reach (a cell out of reach holds no voxel within reach), so the cost follows the surface near each
+    sphere, not the (2R+1)^3 voxels of its box."""
+    a, m = abstraction, abstraction.max_res
+    base = np.argwhere(a.pyramid[a.base_res])
+    kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
+    rows_out, vox_out = [], []
+    for start in range(0, len(centre), rows_per_pass):
+        c, ll = centre[start:start + rows_per_pass], lim[start:start + rows_per_pass]
+        s = m // a.base_res
+        r_idx, l_idx = touching_pairs(c, ll, base * s, np.full(len(base), s, dtype=np.int64))
+        row, cell = r_idx, base[l_idx]
+        for lvl in a.levels[1:]:
+            if not len(row):
+                break
+            s = m // lvl
+            row = np.repeat(row, 8)
+            cell = (cell[:, None, :] * 2 + kids[None]).reshape(-1, 3)
+            keep = a.pyramid[lvl][cell[:, 0], cell[:, 1], cell[:, 2]]
+            row, cell = row[keep], cell[keep]
+            lo = cell * s
+            gap = np.maximum(0.0, np.maximum(lo - c[row], c[row] - (lo + s)))
+            near = np.einsum("nk,nk->n", gap, gap) <= ll[row]
+            row, cell = row[near], cell[near]
+        rows_out.append(row + start)
+        vox_out.append(cell)
+    if not rows_out:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=np.int64)
+    return np.concatenate(rows_out), np.concatenate(vox_out).reshape(-1, 3)
+
+
+def rows_touching_solid(centre: np.ndarray, lim: np.ndarray, abstraction: Abstraction) -> np.ndarray:
+    """(n,) bool: which rows touch a SOLID voxel of the Max grid, by the exact test."""
+    out = np.zeros(len(centre), dtype=bool)
+    out[solid_voxels_touched(centre, lim, abstraction)[0]] = True
+    return out
+
+
+def _pose_rows(stencil: Stencil, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(pose of each row, centre (n, 3), squared reach (n,)) of every sphere at ``poses``."""
+    S = stencil.n_spheres
+    sph, pose = np.repeat(np.arange(S), len(poses)), np.tile(poses, S)
+    return pose, stencil.centre[sph, pose], exact_limit(stencil.rho[sph, pose])
+
+
+def solid_voxels_at(stencil: Stencil, abstraction: Abstraction, pose: int) -> np.ndarray:
+    """(n, 3) the SOLID Max voxels some sphere at ``pose`` touches (exact test), unique, sorted."""
+    _, c, lim = _pose_rows(stencil, np.array([pose]))
+    vox = solid_voxels_touched(c, lim, abstraction)[1]
+    return np.unique(vox, axis=0) if len(vox) else vox
+
+
+def solid_leaves_at(stencil: Stencil, abstraction: Abstraction, pose: int) -> list[Leaf]:
+    """The SOLID leaves of the current abstraction some sphere at ``pose`` touches (exact test), coarsest
+    first, then by index."""
+    _, c, lim = _pose_rows(stencil, np.array([pose]))
+    lo, hi = _reach_box(c, lim)
+    leaf_lo, size = solid_leaves_in(abstraction, lo, hi)
+    _, l_ = touching_pairs(c, lim, leaf_lo, size)
+    m = abstraction.max_res
+    out = {(m // int(size[j]), tuple(int(v) // int(size[j]) for v in leaf_lo[j])) for j in np.unique(l_).tolist()}
+    return [Leaf(r, idx) for r, idx in sorted(out)]  # type: ignore[arg-type]
+
+
 def _reach_box(centre: np.ndarray, lim: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The Max-voxel box [lo, hi) holding every voxel the rows may touch."""
     reach = np.sqrt(np.maximum(lim, 0.0))[:, None]
@@ -135,30 +202,45 @@ class TouchedRows:
     # ------------------------------------------------------------ updates
 
     def _follow_refinements(self, a: Abstraction) -> None:
-        """Replace each leaf split since the last call by its SOLID children, in the rows that touched it."""
+        """Replace each leaf split since the last call by its SOLID children, in the rows that touched it.
+
+        Leaves split at one resolution are disjoint, so each resolution is one vectorised pass, coarsest first
+        (a child split in the same batch is then already in the lists)."""
         m = a.max_res
         st = self._stencil()
-        for leaf in a.log[self._log:]:
-            s = m // leaf.res
-            corner = np.asarray(leaf.index, dtype=np.int64) * s
-            in_set = (self._leaf_size == s) & np.all(self._leaf_lo == corner, axis=1)
-            if not in_set.any():  # a FREE leaf, or one outside every row's reach: nothing touched it
+        new = a.log[self._log:]
+        self._log = len(a.log)
+        kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
+        for r in sorted({leaf.res for leaf in new}):
+            s = m // r
+            split = np.array([leaf.index for leaf in new if leaf.res == r], dtype=np.int64).reshape(-1, 3)
+            keys = np.unique(_flat(split, r))
+            in_set = self._leaf_size == s
+            in_set[in_set] = np.isin(_flat(self._leaf_lo[in_set] // s, r), keys)
+            if not in_set.any():  # FREE leaves, or ones outside every row's reach: nothing touched them
                 continue
+            gone = self._leaf_lo[in_set] // s                                  # (g, 3) split leaves we held
             self._leaf_lo, self._leaf_size = self._leaf_lo[~in_set], self._leaf_size[~in_set]
-            kids = [k for k in a.children(leaf) if a.value(k)]
-            k_lo = np.array([k.index for k in kids], dtype=np.int64).reshape(-1, 3) * (s // 2)
-            k_size = np.full(len(kids), s // 2, dtype=np.int64)
-            self._leaf_lo = np.concatenate([self._leaf_lo, k_lo])
-            self._leaf_size = np.concatenate([self._leaf_size, k_size])
-            hit = (self._size == s) & np.all(self._lo == corner, axis=1)
+            child = (gone[:, None, :] * 2 + kids[None]).reshape(-1, 3)        # their children, at 2r
+            child = child[a.pyramid[2 * r][child[:, 0], child[:, 1], child[:, 2]]]
+            self._leaf_lo = np.concatenate([self._leaf_lo, child * (s // 2)])
+            self._leaf_size = np.concatenate([self._leaf_size, np.full(len(child), s // 2, dtype=np.int64)])
+            hit = self._size == s
+            hit[hit] = np.isin(_flat(self._lo[hit] // s, r), keys)
             if not hit.any():
                 continue
-            sph, pose = self._sph[hit], self._pose[hit]
+            sph, pose, parent = self._sph[hit], self._pose[hit], self._lo[hit] // s
             self._drop(hit)
+            # each row that touched a split leaf against that leaf's 8 children: SOLID and within reach
+            sph, pose = np.repeat(sph, 8), np.repeat(pose, 8)
+            cell = (parent[:, None, :] * 2 + kids[None]).reshape(-1, 3)
+            solid = a.pyramid[2 * r][cell[:, 0], cell[:, 1], cell[:, 2]]
+            sph, pose, cell = sph[solid], pose[solid], cell[solid]
+            lo = cell * (s // 2)
             c, lim = st.centre[sph, pose], exact_limit(st.rho[sph, pose])
-            r, l_ = touching_pairs(c, lim, k_lo, k_size)
-            self._add(sph[r], pose[r], k_lo[l_], k_size[l_])
-        self._log = len(a.log)
+            gap = np.maximum(0.0, np.maximum(lo - c, c - (lo + s // 2)))
+            ok = np.einsum("nk,nk->n", gap, gap) <= lim
+            self._add(sph[ok], pose[ok], lo[ok], np.full(int(ok.sum()), s // 2, dtype=np.int64))
 
     def _follow_edits(self, stencil: Stencil, a: Abstraction) -> None:
         """Test the rows of the poses the stencil added or changed since the last call again."""
@@ -190,6 +272,11 @@ class TouchedRows:
         self._size = np.concatenate([self._size, size])
 
 
+def _flat(idx: np.ndarray, r: int) -> np.ndarray:
+    """(n,) int keys of (n, 3) cell indices at resolution r."""
+    return (idx[:, 0] * r + idx[:, 1]) * r + idx[:, 2]
+
+
 def _rows_of(stencil: Stencil) -> tuple[np.ndarray, np.ndarray]:
     """(centre (S*P, 3) voxel units, squared reach (S*P,)) by row sphere * P + pose."""
     return stencil.centre.reshape(-1, 3), exact_limit(stencil.rho.reshape(-1))
@@ -217,4 +304,13 @@ def touched_rows(stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray
     return TouchedRows().rows(stencil, abstraction)
 
 
-__all__ = ["Leaf", "TouchedRows", "solid_leaves_in", "touched_rows", "touching_pairs"]
+def poses_touching_solid(stencil: Stencil, abstraction: Abstraction, poses: np.ndarray | None = None) -> np.ndarray:
+    """The sorted poses among ``poses`` (default all) with a sphere that touches a SOLID Max voxel (exact test
+    with the stencil's inflated radii; absent spheres touch nothing)."""
+    p = np.arange(stencil.n_poses) if poses is None else np.unique(np.asarray(poses, dtype=np.int64))
+    pose, c, lim = _pose_rows(stencil, p)
+    return np.unique(pose[rows_touching_solid(c, lim, abstraction)])
+
+
+__all__ = ["Leaf", "TouchedRows", "poses_touching_solid", "rows_touching_solid", "solid_leaves_at", "solid_leaves_in",
+           "solid_voxels_at", "solid_voxels_touched", "touched_rows", "touching_pairs"]

@@ -102,3 +102,21 @@ def test_a_new_abstraction_starts_from_scratch(problem):
     b = Abstraction(problem.grid, 4)  # unrefined: the kept lists of `a` must not leak into it
     for g, w in zip(kept.rows(problem.stencil, b), touched_rows(problem.stencil, b), strict=True):
         np.testing.assert_array_equal(g, w)
+
+
+def test_poses_touching_solid_is_the_exact_test_against_every_solid_voxel(problem):
+    from voxcegar.core.touched import poses_touching_solid
+    a = Abstraction(problem.grid, 4)
+    st = problem.stencil
+    solid = np.argwhere(problem.grid.occupancy).astype(float)               # (V, 3) voxel corners
+    want = []
+    for p in range(st.n_poses):
+        c = st.centre[0, p]
+        gap = np.maximum(0.0, np.maximum(solid - c, c - (solid + 1.0)))
+        if ((gap ** 2).sum(axis=1) <= exact_limit(st.rho[0, p])).any():
+            want.append(p)
+    got = poses_touching_solid(st, a)
+    assert got.tolist() == want
+    assert 0 < len(want) < st.n_poses  # the example's motion both touches and clears the cell
+    sub = np.arange(0, st.n_poses, 3)
+    assert poses_touching_solid(st, a, sub).tolist() == [p for p in want if p % 3 == 0]
