@@ -36,7 +36,7 @@ def brute_force(stencil, a: Abstraction) -> set[tuple[int, int, int, int, int]]:
     return out
 
 
-def as_set(stencil, a, rows) -> set[tuple[int, int, int, int, int]]:
+def as_set(a, rows) -> set[tuple[int, int, int, int, int]]:
     first, count, vox = rows
     m = a.max_res
     out = set()
@@ -64,7 +64,7 @@ def test_fresh_lists_are_the_brute_force(problem):
         if leaf.res < a.max_res:
             a.refine(leaf)
     rows = touched_rows(problem.stencil, a)
-    assert as_set(problem.stencil, a, rows) == brute_force(problem.stencil, a)
+    assert as_set(a, rows) == brute_force(problem.stencil, a)
     assert len(rows[2]) > 0
 
 
@@ -91,7 +91,7 @@ def test_updated_lists_equal_fresh_ones_entry_for_entry(problem):
                 if leaf.res < a.max_res and a.is_leaf(leaf):
                     a.refine(leaf)
     assert a.refinements > 10
-    assert as_set(stencil, a, kept.rows(stencil, a)) == brute_force(stencil, a)
+    assert as_set(a, kept.rows(stencil, a)) == brute_force(stencil, a)
 
 
 def test_a_new_abstraction_starts_from_scratch(problem):
