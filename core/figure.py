@@ -109,9 +109,8 @@ def draw_evolution(problem: Any, outcome: Any, path: str | Path) -> Path:
             pc = Poly3DCollection(np.concatenate(polys), facecolors=np.concatenate(face_colours),
                                   edgecolors=(0.2, 0.2, 0.2, 0.25), linewidths=0.2)
             ax.add_collection3d(pc)
-        # the trajectory, one line per segment (consecutive poses of one segment are neighbours)
-        for s in range(len(graph.segment_names)):
-            pts = graph.positions[graph.segment_of == s]
+        # the trajectory, drawn step by step (NaN rows break a segment's line where its steps do not join)
+        for pts in graph.segment_lines():
             if len(pts):
                 ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color="#1f77b4", lw=1.6, zorder=5)
         start = graph.positions[graph.start]

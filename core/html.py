@@ -217,8 +217,7 @@ def build_figure(report: dict[str, Any], problem: Any, outcome: Any) -> tuple[di
                                 showlegend=True, hoverinfo="skip",
                                 lighting={"ambient": 0.55, "diffuse": 0.7, "specular": 0.05}))
         static += 1
-    for s, name in enumerate(graph.segment_names):
-        pts = graph.positions[graph.segment_of == s]
+    for s, (name, pts) in enumerate(zip(graph.segment_names, graph.segment_lines(), strict=True)):
         if len(pts):
             fig.add_trace(_scatter3d(x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="lines",
                                        line={"color": "#1f77b4", "width": 4}, name=f"segment {_e(name)}",

@@ -148,6 +148,32 @@ class PoseGraph:
             self.joints = np.concatenate(jnt)
         return new
 
+    def segment_lines(self) -> list[np.ndarray]:
+        """Per segment, its steps as a polyline to draw: (k, 3) metres, NaN rows between pieces that do not
+        join. A step belongs to its target pose's segment. Built from the edges, so it is right where poses of
+        one segment are not one chain (a behaviour tree's motion starting from many places, refined poses)."""
+        by_seg: list[dict[int, list[int]]] = [{} for _ in self.segment_names]
+        for p, q in self.edges():
+            by_seg[int(self.segment_of[q])].setdefault(p, []).append(q)
+        lines = []
+        for nxt in by_seg:
+            into = {q for qs in nxt.values() for q in qs}
+            starts = sorted(p for p in nxt if p not in into) + sorted(nxt)  # chain heads first, then any rest
+            pieces: list[list[int]] = []
+            for p in starts:
+                while nxt.get(p):
+                    piece = [p]
+                    while nxt.get(piece[-1]):  # follow unused steps as far as they go
+                        piece.append(nxt[piece[-1]].pop(0))
+                    pieces.append(piece)
+            pts = []
+            for k, piece in enumerate(pieces):
+                if k:
+                    pts.append(np.full((1, 3), np.nan))
+                pts.append(self.positions[piece])
+            lines.append(np.concatenate(pts) if pts else np.zeros((0, 3)))
+        return lines
+
     def split_around(self, pose: int, point: Callable[[np.ndarray], np.ndarray] | None = None) -> list[int]:
         """Cut every step into or out of ``pose`` at its midpoint (its inflation halves)."""
         return self.resample({e: 2 for e in self.edges_of([pose])}, point)
