@@ -38,7 +38,11 @@ class RefineContext:
 
     def touched_voxels(self, pose: int | None = None) -> np.ndarray:
         """(n, 3) Max-res voxels the sphere touches at ``pose`` (default: the violating pose)."""
-        return self.stencil.touched(self.counterexample.pose if pose is None else pose)
+        p = self.counterexample.pose if pose is None else pose
+        if self.exact:
+            from .touched import voxels_at
+            return voxels_at(self.stencil, p)
+        return self.stencil.touched(p)
 
 
 @dataclass

@@ -144,6 +144,21 @@ def solid_voxels_at(stencil: Stencil, abstraction: Abstraction, pose: int) -> np
     return np.unique(vox, axis=0) if len(vox) else vox
 
 
+def voxels_at(stencil: Stencil, pose: int) -> np.ndarray:
+    """(n, 3) the Max voxels (inside the grid) some sphere at ``pose`` touches by the exact test: the probes'
+    voxels, kept where the box is within the row's exact limit (the probes are a superset), unique."""
+    vox = stencil.touched(pose)
+    if not len(vox):
+        return vox
+    keep = np.zeros(len(vox), dtype=bool)
+    lo = vox.astype(float)
+    for s in range(stencil.n_spheres):
+        c, lim = stencil.centre[s, pose], float(exact_limit(stencil.rho[s, pose]))
+        gap = np.maximum(0.0, np.maximum(lo - c, c - (lo + 1.0)))
+        keep |= np.einsum("nk,nk->n", gap, gap) <= lim
+    return vox[keep]
+
+
 def solid_leaves_at(stencil: Stencil, abstraction: Abstraction, pose: int) -> list[Leaf]:
     """The SOLID leaves of the current abstraction some sphere at ``pose`` touches (exact test), coarsest
     first, then by index."""
@@ -313,4 +328,4 @@ def poses_touching_solid(stencil: Stencil, abstraction: Abstraction, poses: np.n
 
 
 __all__ = ["Leaf", "TouchedRows", "poses_touching_solid", "rows_touching_solid", "solid_leaves_at", "solid_leaves_in",
-           "solid_voxels_at", "solid_voxels_touched", "touched_rows", "touching_pairs"]
+           "solid_voxels_at", "solid_voxels_touched", "touched_rows", "touching_pairs", "voxels_at"]
