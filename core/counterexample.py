@@ -96,7 +96,10 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     leaf = abstraction.leaf_of(probe)  # type: ignore[arg-type]
     cex = Counterexample(run, graph, probe, leaf, abstraction.box(leaf), invariant=trace.invariant)  # type: ignore[arg-type]
     sph = model.meta.get("sphere_input")
-    cex.sphere = int(last[sph]) if sph else 0
+    if sph in model.defines:  # the per-pose lists: the sphere is the entry's
+        cex.sphere = int(evaluate(model.defines[sph], env, model))
+    else:
+        cex.sphere = int(last[sph]) if sph else 0
     # the SOLID Max voxels the model's own test touches at the pose: exact for per-row lists, probes else
     cex.max_voxels = (solid_voxels_at(stencil, abstraction, cex.pose) if model.meta.get("layout") == "rows"
                       else stencil.colliding_voxels(cex.pose, abstraction.grid.occupancy))

@@ -239,28 +239,37 @@ def build_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encod
 
 def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encoding: Encoding,
                      name: str = "voxcegar") -> Model:
-    """The collision model with per-row lists of touched SOLID leaves (:class:`TouchedEncoding`):
+    """The collision model with per-pose lists of touched SOLID leaves (:class:`TouchedEncoding`):
 
-    state pose; inputs sph (several spheres) and k; row := sph * P + pose; hit := k < count(row);
-    (vx, vy, vz) := the k-th entry's Max voxel. A counterexample names pose, sphere and voxel, hence the leaf."""
+    state pose; input k; hit := k < count(pose); (vx, vy, vz) := the k-th entry's Max voxel and sph := its
+    sphere. The lists of every sphere at a pose are one list, so the tables have a row per pose, not per
+    sphere and pose (an arm has dozens of spheres), and k ranges over the longest pose list, not spheres x the
+    longest row. A counterexample names pose, sphere and voxel, hence the leaf."""
     P, S, M = graph.n_poses, stencil.n_spheres, stencil.max_res
-    first, count, vox = encoding.rows(stencil, view.abstraction)  # type: ignore[attr-defined]
+    first_r, count_r, vox = encoding.rows(stencil, view.abstraction)  # type: ignore[attr-defined]
+    # regroup the (sphere, pose) rows' entries by pose, spheres in order within a pose
+    row_of = np.repeat(np.arange(S * P, dtype=np.int64), count_r)
+    order = np.lexsort((row_of // P, row_of % P))
+    vox, esph = vox[order], (row_of // P)[order]
+    count = np.bincount(row_of % P, minlength=P).astype(np.int64)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
     K = max(1, int(count.max()) if len(count) else 1)
     pose = Var("pose")
-    row = pose if S == 1 else Var("sph") * P + pose
     defines: dict[str, Expr] = {
-        "first": Lookup(tuple(first.tolist()), row, 0),
-        "count": Lookup(tuple(count.tolist()), row, 0),
+        "first": Lookup(first, pose, 0),
+        "count": Lookup(count, pose, 0),
         "entry": Var("first") + Var("k"),
     }
     for ax, a in enumerate("xyz"):
         col = vox[:, ax] if len(vox) else np.zeros(1, dtype=np.int64)
-        defines[f"v{a}"] = Lookup(tuple(col.tolist()), Var("entry"), 0)
+        defines[f"v{a}"] = Lookup(col, Var("entry"), 0)
+    if S > 1:
+        defines["sph"] = Lookup(esph if len(esph) else np.zeros(1, dtype=np.int64), Var("entry"), 0)
     defines["hit"] = Var("k").lt(Var("count"))
     model = Model(
         name=name,
         state={"pose": IntType(0, P - 1)},
-        inputs={**({"sph": IntType(0, S - 1)} if S > 1 else {}), "k": IntType(0, K - 1)},
+        inputs={"k": IntType(0, K - 1)},
         defines=defines,
         init={"pose": (Const(int(graph.start)),)},
         next={"pose": successor_expr(graph)},
