@@ -1,8 +1,8 @@
 """The UR5 cell examples (examples/ur5_cell): every backend gives the same verdict, run and contact.
 
 The collision and the safe cycle are checked at coarse Max resolutions so that every backend runs in seconds;
-the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it) and takes many
-minutes there, so it is not a test (see README, Status).
+the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it), where only
+`explicit` answers within a test's time (about a minute; see README, Status).
 Expected values come from the geometry of the scene (the carried part crosses the middle tray's rim at the
 height of the pick; lifted to 0.98 m it clears every rim), not from a previous run."""
 
@@ -71,3 +71,12 @@ def test_the_html_report_draws_the_arm_at_its_contact(tmp_path):
     assert r.returncode == 1, r.stderr
     text = html.unescape(page.read_text())
     assert "arm's spheres at the contact" in text and "link 'part'" in text
+
+
+@pytest.mark.slow
+def test_near_miss_is_proved_at_its_own_max_256():
+    # lifted so that the carried part passes 4.1 mm above the middle tray's rim (make_scenarios.py, measured
+    # with the exact shapes): SAFE at 256, where a voxel is 6.25 mm
+    out = _run("near_miss.toml", "explicit", 256)
+    assert out.verdict is Verdict.SAFE, out.reason
+    assert out.proof
