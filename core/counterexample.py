@@ -62,13 +62,8 @@ class Counterexample:
         return self.contact is not None
 
 
-def step_dict(graph: PoseGraph, p: int) -> dict[str, Any]:
-    """One step of a run as the report gives it: pose id, segment, position (metres), an arm's joints."""
-    return step_dicts(graph, [p])[0]
-
-
 def step_dicts(graph: PoseGraph, poses: list[int]) -> list[dict[str, Any]]:
-    """:func:`step_dict` of each pose of a run, at once (a long motion's run has a step per pose)."""
+    """Each step of a run as the report gives it: pose id, segment, position (metres), an arm's joints."""
     idx = np.asarray(poses, dtype=np.int64)
     names = graph.segment_names
     segs = graph.segment_of[idx].tolist()

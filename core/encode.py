@@ -133,7 +133,7 @@ class TouchedEncoding(Encoding):
     """Per sphere and pose, the list of SOLID leaves its inflated sphere touches (exactly: the distance from the
     centre to the leaf's box at most the inflated radius, up to EXACT_SLACK, as an exact row of the stencil).
 
-    The model has no probe offsets: its inputs are the sphere and an index into that row's list, so its size
+    The model has no probe offsets: its input is an index into the pose's list, so its size
     grows with the SOLID leaves near the motion, not with the sphere's size in voxels ((2R+1)^3 probes). A list
     entry names a Max voxel of the leaf the sphere touches (the one nearest its centre), which is what the
     counterexample reports. The lists are kept between checks and updated where a refinement changed them
@@ -146,8 +146,9 @@ class TouchedEncoding(Encoding):
     def __init__(self) -> None:
         self._rows = TouchedRows()
 
-    def rows(self, stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(first (S*P,), count (S*P,), voxel (E, 3)) of the rows' lists, rows by sphere * P + pose."""
+    def rows(self, stencil: Stencil, abstraction: Abstraction
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(first (P,), count (P,), voxel (E, 3), sphere (E,)) of the per-pose lists (:class:`TouchedRows`)."""
         return self._rows.rows(stencil, abstraction)
 
 
@@ -246,13 +247,7 @@ def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, 
     sphere and pose (an arm has dozens of spheres), and k ranges over the longest pose list, not spheres x the
     longest row. A counterexample names pose, sphere and voxel, hence the leaf."""
     P, S, M = graph.n_poses, stencil.n_spheres, stencil.max_res
-    first_r, count_r, vox = encoding.rows(stencil, view.abstraction)  # type: ignore[attr-defined]
-    # regroup the (sphere, pose) rows' entries by pose, spheres in order within a pose
-    row_of = np.repeat(np.arange(S * P, dtype=np.int64), count_r)
-    order = np.lexsort((row_of // P, row_of % P))
-    vox, esph = vox[order], (row_of // P)[order]
-    count = np.bincount(row_of % P, minlength=P).astype(np.int64)
-    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+    first, count, vox, esph = encoding.rows(stencil, view.abstraction)  # type: ignore[attr-defined]
     K = max(1, int(count.max()) if len(count) else 1)
     pose = Var("pose")
     defines: dict[str, Expr] = {

@@ -236,14 +236,13 @@ class Exploration:
         self._ahead.reverse()  # popped from the end
         self._whole = True
         self._flat = by_depth[bounds[0]:]             # every reached key, by depth, sorted within a depth
-        self._flat_start = bounds[:-1] - bounds[0]    # where depth d starts in it
+        self._flat_depth = depth[self._flat]
         self._mark(self._flat)
 
     def flat(self, first: int, end: int) -> tuple[np.ndarray, np.ndarray]:
         """(keys, depth of each) of the layers first..end-1 of a whole-graph search, without joining layers."""
-        a, b = int(self._flat_start[first]), int(self._flat_start[end]) if end < len(self._flat_start) \
-            else len(self._flat)
-        return self._flat[a:b], np.repeat(np.arange(first, end), np.diff(np.append(self._flat_start[first:end], b)))
+        a, b = np.searchsorted(self._flat_depth, [first, end])
+        return self._flat[a:b], self._flat_depth[a:b]
 
     @property
     def whole(self) -> bool:

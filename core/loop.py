@@ -470,8 +470,8 @@ def _rebuild(problem: Problem, body: Body, graph: PoseGraph, old: Stencil, unres
 
 
 def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
-                   cex: Counterexample, it: Iteration, tolerance: float, rows: bool = False,
-                   abstraction: Abstraction | None = None) -> np.ndarray | NearMiss:
+                   cex: Counterexample, it: Iteration, tolerance: float, rows: bool,
+                   abstraction: Abstraction) -> np.ndarray | NearMiss:
     """Behavioural refinement after a SOLID Max voxel was hit without an exact contact; returns the
     new envelope, or the near miss it cannot settle.
 
@@ -494,8 +494,7 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
     h = body.inflation(cfg, graph.edges(), graph.n_poses)
     # the steps at poses whose spheres touch a SOLID voxel (exactly: a step between two poses that touch none
     # holds no contact, the inflation covers it)
-    hit_poses = (poses_touching_solid(stencil, abstraction) if abstraction is not None
-                 else _poses_touching_solid(stencil, occ))
+    hit_poses = poses_touching_solid(stencil, abstraction)
     parts: dict[tuple[int, int], int | list[float]] = {}
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
     contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)

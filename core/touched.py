@@ -188,10 +188,11 @@ class TouchedRows:
         self._stencil: Any = None
         self._abstraction: Any = None
 
-    def rows(self, stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(first (S*P,), count (S*P,), voxel (E, 3) int): row r = sphere * P + pose lists its entries at
-        first[r] .. first[r] + count[r] - 1, coarsest leaf first, then by corner; each entry is the leaf's Max
-        voxel nearest the sphere centre (the sphere touches it)."""
+    def rows(self, stencil: Stencil, abstraction: Abstraction
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(first (P,), count (P,), voxel (E, 3) int, sphere (E,) int): pose p lists its entries at
+        first[p] .. first[p] + count[p] - 1, sphere by sphere, each sphere's coarsest leaf first, then by corner;
+        each entry is the leaf's Max voxel nearest that sphere's centre (the sphere touches it)."""
         same = (self._stencil is not None and self._stencil() is stencil
                 and self._abstraction is not None and self._abstraction() is abstraction)
         if not same:
@@ -298,23 +299,23 @@ def _rows_of(stencil: Stencil) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _assemble(stencil: Stencil, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray,
-              size: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The pairs as per-row lists in a canonical order (row, coarsest leaf first, corner), so an updated list
-    is the same as a fresh one."""
-    S, P = stencil.n_spheres, stencil.n_poses
-    row = sph * P + pose
-    order = np.lexsort((lo[:, 2], lo[:, 1], lo[:, 0], -size, row))
-    row, lo, size = row[order], lo[order], size[order]
-    count = np.bincount(row, minlength=S * P).astype(np.int64)
+              size: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs as per-pose lists in a canonical order (pose, sphere, coarsest leaf first, corner), so an
+    updated list is the same as a fresh one."""
+    P = stencil.n_poses
+    order = np.lexsort((lo[:, 2], lo[:, 1], lo[:, 0], -size, sph, pose))
+    sph, pose, lo, size = sph[order], pose[order], lo[order], size[order]
+    count = np.bincount(pose, minlength=P).astype(np.int64)
     first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
     # the leaf's voxel nearest the centre holds the leaf's point nearest it, so the sphere touches that voxel
-    c = stencil.centre.reshape(-1, 3)[row]
+    c = stencil.centre[sph, pose]
     near = np.clip(c, lo, lo + size[:, None])
     vox = np.clip(np.floor(near).astype(np.int64), lo, lo + size[:, None] - 1)
-    return first, count, vox
+    return first, count, vox, sph.astype(np.int64)
 
 
-def touched_rows(stencil: Stencil, abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def touched_rows(stencil: Stencil, abstraction: Abstraction
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The lists from scratch (what :class:`TouchedRows` keeps up to date)."""
     return TouchedRows().rows(stencil, abstraction)
 

@@ -37,14 +37,14 @@ def brute_force(stencil, a: Abstraction) -> set[tuple[int, int, int, int, int]]:
 
 
 def as_set(a, rows) -> set[tuple[int, int, int, int, int]]:
-    first, count, vox = rows
-    m = a.max_res
+    first, count, vox, sph = rows
+    m, P = a.max_res, len(count)
     out = set()
     res = a.leaf_res_of(vox)
-    for row in np.flatnonzero(count):
-        for e in range(first[row], first[row] + count[row]):
+    for pose in np.flatnonzero(count):
+        for e in range(first[pose], first[pose] + count[pose]):
             s = m // int(res[e])
-            out.add((int(row), *(int(v) // s * s for v in vox[e]), s))
+            out.add((int(sph[e]) * P + int(pose), *(int(v) // s * s for v in vox[e]), s))
     return out
 
 
@@ -57,7 +57,7 @@ def test_fresh_lists_are_the_brute_force(problem):
     a = Abstraction(problem.grid, 4)
     rng = np.random.default_rng(1)
     for _ in range(12):  # a partition refined at random SOLID leaves near the motion
-        first, count, vox = touched_rows(problem.stencil, a)
+        first, count, vox, _ = touched_rows(problem.stencil, a)
         if not len(vox):
             break
         leaf = a.leaf_of(tuple(vox[rng.integers(len(vox))]))
@@ -78,7 +78,7 @@ def test_updated_lists_equal_fresh_ones_entry_for_entry(problem):
         want = touched_rows(stencil, a)
         for g, w in zip(got, want, strict=True):
             np.testing.assert_array_equal(g, w)
-        first, count, vox = want
+        first, count, vox, _ = want
         if step % 5 == 4:  # a motion refinement: shrink some poses' inflation, add poses between others
             poses = rng.choice(stencil.n_poses, 5, replace=False)
             stencil.set_inflation(poses, np.zeros(len(poses)))
