@@ -96,7 +96,7 @@ class BmcBackend(Backend):
         "induction": (bool, True, "run k-induction step checks (with the simple-path constraint)"),
         "threshold": (bool, True, "prove by a completeness threshold when the state space is small"),
         "threshold_states": (int, 1_000_000, "explore the state graph for the threshold up to this many states"),
-        "search": (("linear", "doubling"), "linear", "depth order: linear (0, 1, 2, ...) or doubling (1, 3, 7, ... then bisect)"),
+        "search": (("linear", "doubling"), "doubling", "depth order: linear (0, 1, 2, ...) or doubling (1, 3, 7, ... then bisect)"),
     }
 
     def __init__(self, **opts: Any) -> None:
@@ -124,9 +124,9 @@ class BmcBackend(Backend):
 
     def check(self, model: Model, *, timeout: float | None = None,
               progress: ProgressFn | None = None) -> CheckResult:
-        model.validate()
+        model = model.validate().cone()   # observables (an entry's voxel) need no terms
         width, bounds = model_width(model)
-        key = (transition_key(model, list(model.inputs)), self.opts["solver"])
+        key = (transition_key(model, next_inputs(model)), self.opts["solver"])
         with self._lock:
             path = self._path
             # a wider path than this model needs is still exact (no subexpression overflows)
@@ -149,7 +149,7 @@ class BmcBackend(Backend):
         behaviour, so the state graph is explored once per scenario. A search cut by the
         deadline is not remembered.
         """
-        key = (transition_key(model, list(model.inputs)), self.opts["threshold_states"])
+        key = (transition_key(model, next_inputs(model)), self.opts["threshold_states"])
         if key in self._diameters:
             return self._diameters[key]
         d = reachability_diameter(model, self.opts["threshold_states"], deadline=deadline)

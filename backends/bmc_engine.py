@@ -33,7 +33,7 @@ from typing import Any
 from pysmt.exceptions import SolverReturnedUnknownResultError
 
 from voxcegar.core.errors import ModelError
-from voxcegar.core.explore import initial_values
+from voxcegar.core.explore import initial_values, next_inputs
 from voxcegar.core.model import BoolType, Bounds, Model, evaluate
 from voxcegar.core.result import BackendError, CheckResult, ProgressFn, Proof, Trace, Verdict, replay
 
@@ -79,6 +79,9 @@ class Engine:
         self.timeout = timeout
         self.svars = list(model.state)
         self.ivars = list(model.inputs)
+        # the path's steps carry only the inputs the transitions read: the others (a probe, a list entry)
+        # matter only at the bad copy, and leaving them out keeps the path for checks whose domains differ
+        self.path_ivars = next_inputs(model)
         self.stats: dict[str, Any] = {"solver": f"{backend.opts['solver']} {backend.solver_version}",
                                       "solver_calls": 0, "solver_seconds": 0.0,
                                       "base_calls": 0, "step_calls": 0, "width": self.width}
@@ -304,7 +307,7 @@ class Engine:
             self.pushed = False
             while len(self.path.states) <= target:
                 k = len(self.path.states) - 1
-                i_k = self.tr.frame(f"i{k}", self.ivars)
+                i_k = self.tr.frame(f"i{k}", self.path_ivars)
                 s_n = self.tr.frame(f"s{k + 1}", self.svars)
                 for f in self._trans(self.path.states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
                     self.base.add_assertion(f)
@@ -394,7 +397,9 @@ class Engine:
         for t in range(k + 1):
             row = {v: self._value(states[t][v]) for v in self.svars}
             src = inputs[t] if t < k else star_i
-            row.update({n: self._value(src[n]) for n in self.ivars})
+            # an input the transitions do not read is free before the last step: its lowest value
+            row.update({n: self._value(src[n]) if n in src else self.model.inputs[n].span()[0]
+                        for n in self.ivars})
             steps.append(row)
         violated = [n for n, p in self.bad_parts if self._value(p)]
         inv = next((n for n in violated if not n.startswith("!range:")), None)

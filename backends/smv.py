@@ -32,7 +32,7 @@ from voxcegar.core.result import (BackendError, CheckResult, ProgressFn, Proof, 
                                   replay)
 
 from . import nusmv_install
-from .smv_emit import Emitted, emit
+from .smv_emit import WORD_MIN, Emitted, emit
 from .smv_run import RunOutput, run_checker
 from .smv_trace import TraceParseError, parse_output, to_trace
 
@@ -125,7 +125,7 @@ class _SmvBackend(Backend):
         path, how = self.find_binary()
         if path is None:
             raise BackendError(f"backend {self.name} is not available: {how}")
-        em = emit(model)
+        em = emit(model, int(self.opts.get("word_min", WORD_MIN)))
         t_emit = time.perf_counter() - t0
         stats: dict[str, Any] = {"model_bytes": len(em.text.encode("ascii")), "emit_seconds": t_emit,
                                  "helpers": em.helpers, "binary": path}
@@ -216,6 +216,7 @@ class NuSMVBackend(_SmvBackend):
     options = {
         "keep_files": (bool, False, "keep the temp dir with model.smv, the script and the output"),
         "memory_mb": (int, 0, "address-space limit for the checker in MB (0 = none); hitting it gives UNKNOWN"),
+        "word_min": (int, WORD_MIN, "write a state variable with at least this many values as a bit-vector word"),
         "reorder": (bool, False, "enable dynamic BDD variable reordering"),
     }
 
@@ -247,6 +248,7 @@ class NuXmvBackend(_SmvBackend):
         "bmc_length": (int, 30, "bound for engine=bmc"),
         "keep_files": (bool, False, "keep the temp dir with model.smv, the script and the output"),
         "memory_mb": (int, 0, "address-space limit for the checker in MB (0 = none); hitting it gives UNKNOWN"),
+        "word_min": (int, WORD_MIN, "write a state variable with at least this many values as a bit-vector word"),
     }
 
     def __init__(self, **opts: Any) -> None:

@@ -30,6 +30,13 @@ What the text looks like, and why:
   flattens defines recursively and a chain of 4 000 helpers overflows its stack
   just as a flat 60 000-term chain does. No expression gets near the sizes that
   hurt (a flat 5 000-branch case took 4.7 s, 20 000 took 124 s).
+* Words: NuSMV encodes an integer range value by value, so a pose variable of 40 449 values took 55 s to
+  build a two-option successor whose bit-vector (``unsigned word[N]``) twin took 0.01 s. A non-negative
+  state variable with at least ``word_min`` values is a word when every init and next option of it can be
+  one (constants, word variables, ``+``/``-``, ``case`` over such, lookups of non-negative tables: a
+  "wordable" expression, all of one width N with one bit of headroom, so no operand or result the IR bounds
+  admit can wrap). Where an integer is wanted a word is read through ``toint``. Word unions (``{a, b}``) are
+  not NuSMV 2.5 SMV: a word variable with several options gets ``TRANS``/``INIT`` disjunctions instead.
 """
 
 from __future__ import annotations
@@ -40,17 +47,19 @@ import re
 import sys
 from dataclasses import dataclass, field
 
-from voxcegar.core.model import (kind_of, ARITH_OPS, And, Binary, BoolType, Case, Const,
+from voxcegar.core.model import (kind_of, ARITH_OPS, BOOL_OPS, And, Binary, BoolType, Case, Const,
                                  Expr, Ite, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate,
                                  lookup_runs)
 
 from .smv_fit import LIMIT, fit_model
 
+#: the fewest values of a state variable written as a word (see the module doc)
+WORD_MIN = 1024
 #: most terms in one ``&``/``|`` group, branches in one ``case``, runs in one lookup node
 CHUNK = 64
 LOOKUP_FANOUT = 16
 
-BOOL, INT = "bool", "int"
+BOOL, INT, WORD = "bool", "int", "word"
 _IDENT = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
@@ -79,12 +88,85 @@ def _int_lit(v: int) -> str:
 
 
 class _Emitter:
-    def __init__(self, model: Model) -> None:
+    def __init__(self, model: Model, word_min: int = WORD_MIN) -> None:
         self.m = model
         self.helpers: list[tuple[str, str]] = []
         self.kinds: dict[str, str] = {}
         self.bounds_of = Bounds(model)
-        self.memo: dict[int, tuple[Expr, str]] = {}  # id(expr) -> (expr kept alive, helper name)
+        self.memo: dict[tuple[int, str], tuple[Expr, str]] = {}  # (id(expr), kind) -> (expr alive, helper name)
+        self.words: set[str] = set()   # state variables written as unsigned word[width]
+        self.width = 0
+        self._wordable: dict[int, tuple[Expr, bool]] = {}
+        self._choose_words(word_min)
+
+    # ---------------------------------------------------------- words
+
+    def _choose_words(self, word_min: int) -> None:
+        """The largest set of candidates whose init and next options are all wordable given the set."""
+        cand = {v for v, t in self.m.state.items()
+                if not isinstance(t, BoolType) and t.span()[0] >= 0 and t.size() >= word_min}
+        if not cand:
+            return
+        self.width = max(self.m.state[v].span()[1] for v in cand).bit_length() + 1
+        while cand:
+            self.words, self._wordable = cand, {}
+            keep = {v for v in cand if all(self.wordable(o) for o in self.m.init[v] + self.m.next[v])}
+            if keep == cand:
+                break
+            cand = keep
+        self.words, self._wordable = cand, {}
+        if not cand:
+            self.width = 0
+
+    def wordable(self, e: Expr) -> bool:
+        """Can ``e`` be written as a word of ``width`` bits without wrapping (by its IR bounds)?"""
+        hit = self._wordable.get(id(e))
+        if hit is not None:
+            return hit[1]
+        lo, hi = self.bounds(e)
+        ok = lo >= 0 and hi < (1 << self.width) and self.kind(e) == INT
+        if ok:
+            if isinstance(e, Const):
+                ok = True
+            elif isinstance(e, Var):
+                ok = e.name in self.words
+            elif isinstance(e, Binary):
+                ok = e.op in ("+", "-") and self.wordable(e.left) and self.wordable(e.right)
+            elif isinstance(e, Ite):
+                ok = self.wordable(e.then) and self.wordable(e.other)
+            elif isinstance(e, Case):
+                ok = all(self.wordable(v) for _, v in e.branches) and self.wordable(e.default)
+            else:
+                ok = isinstance(e, Lookup)   # its values are constants within the bounds
+        self._wordable[id(e)] = (e, ok)
+        return ok
+
+    def isword(self, e: Expr) -> bool:
+        """Is ``e`` a word by nature (a word variable, or arithmetic on one), not only writable as one?"""
+        if isinstance(e, Var):
+            return e.name in self.words
+        if isinstance(e, Binary) and e.op in ("+", "-"):
+            return (self.isword(e.left) or self.isword(e.right)) and self.wordable(e)
+        return False
+
+    def lit(self, v: int, want: str) -> str:
+        return f"0ud{self.width}_{v}" if want == WORD else _int_lit(v)
+
+    def wexpr(self, e: Expr) -> str:
+        """``e`` (wordable) as a word."""
+        if isinstance(e, Const):
+            return self.lit(int(e.value), WORD)
+        if isinstance(e, Var):
+            return self.ref(e.name)
+        if isinstance(e, Binary):
+            return f"({self.wexpr(e.left)} {e.op} {self.wexpr(e.right)})"
+        if isinstance(e, Ite):
+            return f"(case {self.as_(e.cond, BOOL)} : {self.wexpr(e.then)}; TRUE : {self.wexpr(e.other)}; esac)"
+        if isinstance(e, Case):
+            return self.case(e, WORD)
+        if isinstance(e, Lookup):
+            return self.lookup(e, WORD)
+        raise TypeError(f"cannot emit {e!r} as a word")
 
     # ---------------------------------------------------------- naming
 
@@ -113,6 +195,11 @@ class _Emitter:
     # ---------------------------------------------------------- expressions
 
     def as_(self, e: Expr, want: str) -> str:
+        if want == WORD:
+            return self.wexpr(e)
+        if self.isword(e):
+            text = self.wexpr(e)
+            return f"toint({text})" if want == INT else f"(toint({text}) != 0)"
         text = self.expr(e)
         have = self.kind(e)
         if have == want:
@@ -148,6 +235,9 @@ class _Emitter:
 
     def binary(self, e: Binary) -> str:
         op = e.op
+        if (op not in ARITH_OPS and op not in BOOL_OPS and (self.isword(e.left) or self.isword(e.right))
+                and self.wordable(e.left) and self.wordable(e.right)):
+            return f"({self.wexpr(e.left)} {op} {self.wexpr(e.right)})"
         if op in ARITH_OPS or op in ("<", "<=", ">", ">="):
             return f"({self.as_(e.left, INT)} {op} {self.as_(e.right, INT)})"
         if op in ("=", "!="):
@@ -162,7 +252,7 @@ class _Emitter:
         args = list(e.args)
         if len(args) == 1:
             return self.as_(args[0], BOOL)
-        hit = self.memo.get(id(e))
+        hit = self.memo.get((id(e), BOOL))
         if hit is not None:
             return hit[1]
         parts = [self.as_(a, BOOL) for a in args]
@@ -172,13 +262,13 @@ class _Emitter:
         text = "(" + sym.join(parts) + ")"
         if len(args) > CHUNK:
             name = self.helper(text)
-            self.memo[id(e)] = (e, name)
+            self.memo[(id(e), BOOL)] = (e, name)
             return name
         return text
 
-    def case(self, e: Case) -> str:
-        want = self.kind(e)
-        hit = self.memo.get(id(e))
+    def case(self, e: Case, want: str | None = None) -> str:
+        want = want or self.kind(e)
+        hit = self.memo.get((id(e), want))
         if hit is not None:
             return hit[1]
         branches = [(self.as_(c, BOOL), self.as_(v, want)) for c, v in e.branches]
@@ -209,40 +299,42 @@ class _Emitter:
             nodes = up
         body = "".join(f"{a} : {v}; " for a, v in nodes)
         name = self.helper(f"(case {body}TRUE : {default}; esac)")
-        self.memo[id(e)] = (e, name)
+        self.memo[(id(e), want)] = (e, name)
         return name
 
-    def lookup(self, e: Lookup) -> str:
-        hit = self.memo.get(id(e))
+    def lookup(self, e: Lookup, want: str = INT) -> str:
+        hit = self.memo.get((id(e), want))
         if hit is not None:
             return hit[1]
-        idx = self.as_(e.index, INT)
+        ikind = WORD if self.isword(e.index) else INT
+        idx = self.as_(e.index, ikind)
         if not isinstance(e.index, Var):
             idx = self.helper(idx)
         # runs (last index, value) covering the index's interval in order
         runs = [(last, value) for _, last, value in lookup_runs(e, *self.bounds(e.index))]
         if not runs:  # cannot happen for a non-empty interval; keep the text total anyway
-            return _int_lit(e.default)
-        text = self.lookup_tree(idx, runs)
+            return self.lit(e.default, want)
+        text = self.lookup_tree(idx, runs, ikind, want)
         if len(runs) > 1:
             text = self.helper(text)
-        self.memo[id(e)] = (e, text)
+        self.memo[(id(e), want)] = (e, text)
         return text
 
-    def lookup_tree(self, idx: str, runs: list[tuple[int, int]]) -> str:
-        """A value that equals run i's value when ``idx`` lies in run i (runs sorted, contiguous)."""
+    def lookup_tree(self, idx: str, runs: list[tuple[int, int]], ikind: str = INT, want: str = INT) -> str:
+        """A value that equals run i's value when ``idx`` lies in run i (runs sorted, contiguous); the index is
+        an ``ikind`` and the values are written as ``want`` (integers or words)."""
         if len(runs) == 1:
-            return _int_lit(runs[0][1])
+            return self.lit(runs[0][1], want)
         if len(runs) <= LOOKUP_FANOUT:
-            body = "".join(f"{idx} <= {_int_lit(end)} : {_int_lit(v)}; " for end, v in runs[:-1])
-            return f"(case {body}TRUE : {_int_lit(runs[-1][1])}; esac)"
+            body = "".join(f"{idx} <= {self.lit(end, ikind)} : {self.lit(v, want)}; " for end, v in runs[:-1])
+            return f"(case {body}TRUE : {self.lit(runs[-1][1], want)}; esac)"
         size = -(-len(runs) // LOOKUP_FANOUT)
         kids = [runs[i:i + size] for i in range(0, len(runs), size)]
         parts = []
         for k in kids:
-            sub = self.lookup_tree(idx, k)
+            sub = self.lookup_tree(idx, k, ikind, want)
             parts.append((k[-1][0], sub if len(k) == 1 else self.helper(sub)))
-        body = "".join(f"{idx} <= {_int_lit(end)} : {t}; " for end, t in parts[:-1])
+        body = "".join(f"{idx} <= {self.lit(end, ikind)} : {t}; " for end, t in parts[:-1])
         return f"(case {body}TRUE : {parts[-1][1]}; esac)"
 
 
@@ -259,18 +351,23 @@ def _type_text(t: object, state: bool = False) -> str:
 
 
 def _assigns(em: _Emitter, model: Model) -> tuple[list[str], dict[str, tuple[str, int]], list[tuple[str, str]]]:
-    """(the ASSIGN lines, range check -> (variable, option), range check DEFINEs) of ``model``'s state."""
+    """(the ASSIGN lines, then INIT/TRANS sections of words with several options; range check -> (variable,
+    option); range check DEFINEs) of ``model``'s state."""
     assigns: list[str] = []
+    sections: list[str] = []
     range_checks: dict[str, tuple[str, int]] = {}
     range_defs: list[tuple[str, str]] = []
     for v, t in model.state.items():
-        want = BOOL if isinstance(t, BoolType) else INT
+        want = BOOL if isinstance(t, BoolType) else WORD if v in em.words else INT
         vals = []
         for o in model.init[v]:
             x = evaluate(o, {}, model)
-            vals.append(("TRUE" if bool(x) else "FALSE") if want == BOOL else _int_lit(int(x)))
+            vals.append(("TRUE" if bool(x) else "FALSE") if want == BOOL else em.lit(int(x), want))
         vals = list(dict.fromkeys(vals))
-        assigns.append(f"  init(v_{v}) := {vals[0] if len(vals) == 1 else '{' + ', '.join(vals) + '}'};\n")
+        if want == WORD and len(vals) > 1:
+            sections.append(f"INIT {' | '.join(f'(v_{v} = {x})' for x in vals)};\n")
+        else:
+            assigns.append(f"  init(v_{v}) := {vals[0] if len(vals) == 1 else '{' + ', '.join(vals) + '}'};\n")
         rng = None if isinstance(t, BoolType) else t.span()  # type: ignore[attr-defined]
         opts = []
         for k, o in enumerate(model.next[v]):
@@ -280,26 +377,29 @@ def _assigns(em: _Emitter, model: Model) -> tuple[list[str], dict[str, tuple[str
                 if blo < rng[0] or bhi > rng[1]:
                     val = text if _IDENT.match(text) else em.helper(text)
                     ok = f"r_{len(range_defs)}"
-                    cond = f"({val} >= {_int_lit(rng[0])} & {val} <= {_int_lit(rng[1])})"
+                    cond = f"({val} >= {em.lit(rng[0], want)} & {val} <= {em.lit(rng[1], want)})"
                     range_defs.append((ok, cond))
                     range_checks[ok] = (v, k)
-                    text = f"(case {ok} : {val}; TRUE : {_int_lit(rng[0])}; esac)"
+                    text = f"(case {ok} : {val}; TRUE : {em.lit(rng[0], want)}; esac)"
             opts.append(text)
         opts = list(dict.fromkeys(opts))
+        if want == WORD and len(opts) > 1:
+            sections.append(f"TRANS {' | '.join(f'(next(v_{v}) = {x})' for x in opts)};\n")
+            continue
         rhs = opts[0] if len(opts) == 1 else "{" + ", ".join(opts) + "}"
         assigns.append(f"  next(v_{v}) := {rhs};\n")
-    return assigns, range_checks, range_defs
+    return assigns + sections, range_checks, range_defs
 
 
-def emit(model: Model) -> Emitted:
+def emit(model: Model, word_min: int = WORD_MIN) -> Emitted:
     """The SMV text of ``model`` (validated first, then fitted into NuSMV's 32-bit integers by
     :func:`~.smv_fit.fit_model`, which may raise ModelNotSupported) and its name maps."""
-    model.validate()
+    model = model.validate().cone()   # observables (the voxel of an entry) cost NuSMV seconds to flatten
     fitted = fit_model(model)
     model = fitted.model
     if sys.getrecursionlimit() < 20000:
         sys.setrecursionlimit(20000)  # deep expression trees (the emitter recurses on them)
-    em = _Emitter(model)
+    em = _Emitter(model, word_min)
     out = io.StringIO()
     w = out.write
     w("-- generated by voxcegar; identifiers are generated, no user text is included\n")
@@ -308,13 +408,14 @@ def emit(model: Model) -> Emitted:
     input_map = {"i_" + n: n for n in model.inputs}
     w("VAR\n")
     for n, t in model.state.items():
-        w(f"  v_{n} : {_type_text(t, state=True)};\n")
+        w(f"  v_{n} : {f'unsigned word[{em.width}]' if n in em.words else _type_text(t, state=True)};\n")
     for n, t in model.inputs.items():
         w(f"  i_{n} : {_type_text(t)};\n")
 
     defines: list[tuple[str, str]] = []
     for n in model.define_order():
-        defines.append(("d_" + n, em.expr(model.defines[n])))
+        e = model.defines[n]
+        defines.append(("d_" + n, em.as_(e, em.kind(e))))   # a word read by an integer define: toint
 
     assigns, range_checks, range_defs = _assigns(em, model)
 
@@ -327,8 +428,9 @@ def emit(model: Model) -> Emitted:
     w("DEFINE\n")
     for name, text in defines + em.helpers + range_defs + inv_defs:
         w(f"  {name} := {text};\n")
-    w("ASSIGN\n")
-    for line in assigns:
+    if any(line.startswith("  ") for line in assigns):
+        w("ASSIGN\n")
+    for line in sorted(assigns, key=lambda x: not x.startswith("  ")):   # INIT/TRANS sections after ASSIGN
         w(line)
     for n in model.invariants:
         w(f"INVARSPEC NAME p_{n} := c_{n};\n")

@@ -37,6 +37,7 @@ CANNOT_PROVE_RE = re.compile(r"^\s*-- cannot prove the (invariant|specification)
 LOOP_RE = re.compile(r"^\s*-- Loop starts here\s*$")
 HEADER_RE = re.compile(r"^\s*(Trace Description:|Trace Type:|<!-- #+ Trace number)")
 INT_RE = re.compile(r"^-?\d+$")
+WORD_RE = re.compile(r"^0ud\d+_(\d+)$")   # an unsigned word (the emitter writes large ranges as words)
 
 
 class TraceParseError(BackendError):
@@ -151,9 +152,15 @@ def _value(raw: str, t: object, name: str) -> int:
     elif isinstance(t, IntType):
         if INT_RE.match(raw):
             return int(raw)
+        w = WORD_RE.match(raw)
+        if w:
+            return int(w.group(1))
     elif isinstance(t, EnumType):
         if INT_RE.match(raw):
             return int(raw)  # emitted as a 0..n-1 range
+        w = WORD_RE.match(raw)
+        if w:
+            return int(w.group(1))
         for pos, v in enumerate(t.values):
             if raw in (v, "e_" + v):
                 return pos

@@ -377,6 +377,18 @@ class Model:
             visit(n, ())
         return order
 
+    def cone(self) -> Model:
+        """This model with only the defines that init, next or an invariant read (through defines): the others
+        (a counterexample's voxel, its sphere) are observables the core evaluates on a trace, so a backend
+        need not encode them."""
+        roots = list(self.invariants.values()) + [e for opts in self.init.values() for e in opts]
+        roots += [e for opts in self.next.values() for e in opts]
+        _, used = reads(self, roots)
+        if len(used) == len(self.defines):
+            return self
+        return Model(self.name, self.state, self.inputs, {n: e for n, e in self.defines.items() if n in used},
+                     self.init, self.next, self.invariants, self.meta)
+
     def expressions(self) -> list[Expr]:
         """Every top-level expression: the defines, the invariants, then every init and next option."""
         out = list(self.defines.values()) + list(self.invariants.values())

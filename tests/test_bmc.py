@@ -145,9 +145,9 @@ def test_lookup_out_of_range_gives_the_default():
 # ---------------------------------------------------------------- verdicts, proofs, bounds
 
 
-@pytest.mark.parametrize("opts", [{}, {"threshold": False}, {"search": "doubling"},
-                                  {"threshold": False, "search": "doubling"}],
-                         ids=["default", "induction-only", "doubling", "doubling-induction-only"])
+@pytest.mark.parametrize("opts", [{}, {"threshold": False}, {"search": "linear"},
+                                  {"threshold": False, "search": "linear"}],
+                         ids=["default", "induction-only", "linear", "linear-induction-only"])
 @pytest.mark.parametrize("name,build,verdict,length", CORPUS, ids=[c[0] for c in CORPUS])
 def test_corpus_under_every_engine_setting(opts, name, build, verdict, length):  # noqa: ARG001  (CORPUS rows)
     model = build().validate()
@@ -203,8 +203,11 @@ def test_timeout_is_unknown_with_the_depth_reached():
 
 def test_stats_and_progress():
     seen = []
-    res = BmcBackend().check(CORPUS[0][1](), progress=seen.append)
+    res = BmcBackend(search="linear").check(CORPUS[0][1](), progress=seen.append)
     assert [p["depth"] for p in seen] == list(range(7))  # depths 0..6 done; 7 holds the counterexample
+    seen = []
+    BmcBackend(search="doubling").check(CORPUS[0][1](), progress=seen.append)
+    assert [p["depth"] for p in seen] == [0, 2, 6]  # ranges (0, 2], (2, 6]; (6, 14] holds it at 7
     for key in ("depth", "solver_seconds", "solver_calls", "solver", "width"):
         assert key in res.stats
     assert res.stats["solver"].startswith("z3 ")
@@ -227,7 +230,7 @@ def test_shortest_counterexample_through_a_choice_and_inputs():
               init={"p": (Const(0),)}, next={"p": (Ite(p.lt(20), p + 1, p), Ite(p.lt(18), p + 3, p))},
               invariants={"probe": (p + d).ne(13)})
     ref = ExplicitBackend().check(m)
-    for opts in ({}, {"search": "doubling"}):
+    for opts in ({}, {"search": "linear"}):
         res = BmcBackend(**opts).check(m)
         assert res.trace.length == ref.trace.length == 5
 
@@ -321,7 +324,7 @@ def test_a_range_error_inside_a_doubling_window_is_still_found():
     x = Var("x")
     m = Model("dead_end", {"x": IntType(0, 5)}, init={"x": (Const(0),)}, next={"x": (x + 1,)},
               invariants={"ok": x.ge(0)})
-    for opts in ({"search": "doubling"}, {"search": "doubling", "threshold": False}, {}):
+    for opts in ({"search": "linear"}, {"search": "linear", "threshold": False}, {}):
         with pytest.raises(ValueError, match="leaves its range"):
             BmcBackend(**opts).check(m)
 

@@ -27,3 +27,23 @@ def test_corpus(backend, name, build, verdict, length):
             assert res.trace.length == length
     else:
         assert res.proof is not None
+
+
+@pytest.mark.parametrize("backend", [b for b in backend_names() if b in ("nusmv", "nuxmv")])
+@pytest.mark.parametrize("name,build,verdict,length", CORPUS, ids=[c[0] for c in CORPUS])
+def test_corpus_as_words(backend, name, build, verdict, length):
+    """The SMV backends write every non-negative state variable they can as a bit-vector word (word_min=2):
+    the same answers and shortest lengths as the corpus states."""
+    cls = require_backend(backend)
+    model = build().validate()
+    if backend in REFUSALS.get(name, ()):
+        return
+    res = cls(word_min=2).check(model, timeout=60)
+    assert res.verdict is verdict, res.reason
+    if verdict is Verdict.UNSAFE:
+        cut = replay(model, res.trace)
+        assert cut.length == res.trace.length
+        if "shortest" in cls.capabilities:
+            assert res.trace.length == length
+    else:
+        assert res.proof is not None

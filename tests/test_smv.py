@@ -648,3 +648,31 @@ def test_values_at_the_32_bit_edge_agree_with_explicit(nusmv):
               invariants={"ok": (Var("v") + _D).ne(2**31 + 2)})
     both_agree(m, nusmv)  # 2**31 + 2 = table[2] + 2 first at p = 2 (table[0] + 2 is 2**31 + 1) -> length 3
     assert nusmv().check(m).trace.length == 3
+
+
+def _long_walk(bad: int) -> Model:
+    """A walk over 0..5000 that starts at 0 or 10 and moves +1 or +3 (or, from 4990 on, stays), with an input
+    that the bad state reads (4321 first at step 1437 from 10 by +3 steps; 7 at step 3 from 0: 3 + 3 + 1): large enough to be written as words, with INIT and TRANS disjunctions."""
+    p, d = Var("p"), Var("d")
+    return Model("long_walk", {"p": IntType(0, 5000)}, inputs={"d": IntType(0, 1)},
+                 init={"p": (Const(0), Const(10))},
+                 next={"p": (Ite(p.lt(4990), p + 1, p), Ite(p.lt(4990), p + 3, p))},
+                 invariants={"not_bad": Not(And((p.eq(bad), d.eq(1))))})
+
+
+@pytest.mark.parametrize("bad,length", [(4321, 1438), (7, 4), (4999, None)])
+def test_words_answer_as_the_explicit_search(bad, length):
+    """The word encoding (a 5,001-value variable) gives the verdict and the shortest length that the explicit
+    backend finds; 4999 is unreachable (the walk stops at 4990..4992)."""
+    cls = require_backend("nusmv")
+    model = _long_walk(bad).validate()
+    text = emit(model).text
+    assert "v_p : unsigned word[14];" in text and "TRANS " in text and "INIT " in text
+    ref = ExplicitBackend().check(model, timeout=60)
+    res = cls().check(model, timeout=60)
+    assert res.verdict is ref.verdict
+    if length is None:
+        assert res.verdict is Verdict.SAFE
+    else:
+        assert ref.trace.length == res.trace.length == length
+        assert replay(model, res.trace).length == length

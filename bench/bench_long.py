@@ -1,0 +1,87 @@
+"""Issue 9's long behaviours: the paper's cycle at a step fine enough for about 10^5 poses, Max 256, every backend.
+
+    python bench/bench_long.py [--scenarios near_miss,collision] [--backends explicit,nusmv,bmc] [--max 256]
+                               [--step 0.00004] [--timeout 600] [--cache DIR] [--out CSV]
+
+The example's scenarios (examples/pick_and_place, cell.binvox / cell_near_miss.binvox at their own 128^3,
+checked at --max) with `motion.step` set to --step, written to --cache. Each run is `voxcegar verify` in its
+own process, base 4, end to end (peak RSS from /usr/bin/time); `agree` compares a backend with the explicit
+run of the same scenario (verdict, poses, contact, voxel). Writes bench/results/long.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import re
+from pathlib import Path
+
+from _common import line, table  # bench/ is on sys.path when run as a script
+from _cli_run import agree, code_version, dump, summary, verify
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "pick_and_place"
+RESULTS = ROOT / "bench" / "results"
+
+COLS = ["scenario", "backend", "max", "step", "poses", "verdict", "length", "contact_pose", "checks", "refinements",
+        "motion_ref", "loop_s", "total_s", "wall_s", "peak_mb", "load", "agree", "note"]
+
+
+def scenario_file(name: str, step: float, cache: Path) -> Path:
+    """The example's ``name``.toml with an absolute grid path and ``step``, in ``cache``."""
+    text = (EXAMPLE / f"{name}.toml").read_text()
+    text, k1 = re.subn(r'(?m)^binvox = "(.*)"$', lambda m: f'binvox = "{(EXAMPLE / m.group(1)).resolve()}"', text)
+    text, k2 = re.subn(r"(?m)^step = .*$", f"step = {step}", text)
+    assert (k1, k2) == (1, 1), "the example's scenario has one binvox and one step line"
+    cache.mkdir(parents=True, exist_ok=True)
+    out = cache / f"long_{name}_s{step:g}.toml"
+    out.write_text(text)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenarios", default="near_miss,collision", help="of examples/pick_and_place")
+    ap.add_argument("--backends", default="explicit,nusmv,bmc")
+    ap.add_argument("--max", type=int, default=256)
+    ap.add_argument("--step", type=float, default=0.00004, help="metres (0.00004: about 10^5 poses)")
+    ap.add_argument("--timeout", type=float, default=600.0, help="per run, seconds")
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "voxcegar" / "bench")
+    ap.add_argument("--out", type=Path, default=RESULTS / "long.csv")
+    args = ap.parse_args()
+    head = code_version(ROOT)
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+          f"voxcegar at {head}; timeout {args.timeout:g} s per run", flush=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with open(args.out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLS + ["commit"], extrasaction="ignore")
+        w.writeheader()
+        for scen in args.scenarios.split(","):
+            toml = scenario_file(scen, args.step, args.cache)
+            reference = None
+            for backend in args.backends.split(","):
+                commit, load = code_version(ROOT), round(os.getloadavg()[0], 1)  # load: other users of the cores
+                r = verify(toml, backend=backend, base=4, max_res=args.max, timeout=args.timeout)
+                rep = r["report"]
+                dump(rep, args.cache / "reports" / f"long_{scen}_{args.max}_{backend}.json")
+                row = {"scenario": scen, "backend": backend, "max": args.max, "step": args.step,
+                       "verdict": r["verdict"], "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
+                       "commit": commit, "load": load, **summary(rep)}
+                if backend == "explicit":
+                    reference = rep
+                else:
+                    row["agree"] = agree(rep, reference)
+                rows.append(row)
+                w.writerow(row)
+                fh.flush()
+                print(line(row, COLS, COLS), flush=True)
+    print(f"\nCSV: {args.out}")
+    print(table(rows, f"the paper's cycle at step {args.step:g} m, Max {args.max}, base 4, end to end through "
+                f"the CLI ({head})", COLS))
+
+
+if __name__ == "__main__":
+    main()
