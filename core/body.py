@@ -26,6 +26,8 @@ class Body:
     owners: list[str]
     #: the kind of thing the report says touches ("sphere" or "link")
     part_kind: str = "sphere"
+    #: (S,) after the last cover refinement, each sphere's id before it (-1: a new sphere); None: never refined
+    sphere_origin: np.ndarray | None = None
 
     @property
     def n_spheres(self) -> int:
@@ -35,8 +37,9 @@ class Body:
         """One phrase for the report's notes: what the spheres are."""
         return f"{self.n_spheres} sphere(s)"
 
-    def centres(self, configs: np.ndarray) -> np.ndarray:
-        """(n, D) configurations -> (S, n, 3) metres, the sphere centres in the world."""
+    def centres(self, configs: np.ndarray, spheres: np.ndarray | None = None) -> np.ndarray:
+        """(n, D) configurations -> (S, n, 3) metres, the sphere centres in the world (only ``spheres`` (k,):
+        (k, n, 3), each the same as in the whole)."""
         raise NotImplementedError
 
     def point(self, configs: np.ndarray) -> np.ndarray:
@@ -82,20 +85,33 @@ class Body:
         del config, sphere, inflation, clearance, occupancy, translate, voxel_size  # the gripper's cover is exact
         return 0
 
-    def inflation(self, configs: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int) -> np.ndarray:
-        """(S, P) metres: per sphere and pose, half its longest step bound into or out of the pose.
+    def inflation(self, configs: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int,
+                  spheres: np.ndarray | None = None) -> np.ndarray:
+        """(S, P) metres: per sphere and pose, half its longest step bound into or out of the pose (only
+        ``spheres`` (k,): (k, P), each row the same as in the whole).
 
         Every point of a step p -> q travels a path of length at most b (``step_bounds``); at any moment it is
         within b / 2 of where it is at p or at q, so the sphere inflated by b / 2 at both poses covers the
         step (docs/geometry.md)."""
-        h = np.zeros((self.n_spheres, n_poses))
-        if not edges:
-            return h
+        return pose_inflation(self.half_bounds(configs, edges, spheres), edges, n_poses)
+
+    def half_bounds(self, configs: np.ndarray, edges: Sequence[tuple[int, int]],
+                    spheres: np.ndarray | None = None) -> np.ndarray:
+        """(S, E) metres: half of each sphere's motion bound along each edge (rows ``spheres`` only, if given)."""
         e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        if not len(e):
+            return np.zeros((self.n_spheres if spheres is None else len(spheres), 0))
         half = 0.5 * self.step_bounds(configs[e[:, 0]], configs[e[:, 1]])           # (S, E)
-        for col in (0, 1):
-            np.maximum.at(h.T, e[:, col], half.T)  # h.T is a view: per pose row, all spheres
-        return h
+        return half if spheres is None else half[np.asarray(spheres, dtype=np.int64)]
+
+
+def pose_inflation(half: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int) -> np.ndarray:
+    """(k, P) metres: per row of ``half`` (k, E) and pose, its largest value over the edges into or out of the pose."""
+    h = np.zeros((len(half), n_poses))
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    for col in (0, 1) if len(e) else ():
+        np.maximum.at(h.T, e[:, col], half.T)  # h.T is a view: per pose row, all spheres
+    return h
 
 
 class SphereBody(Body):
@@ -113,9 +129,10 @@ class SphereBody(Body):
         return [((float(o[0]), float(o[1]), float(o[2])), float(r))
                 for o, r in zip(self.offsets, self.radii, strict=True)]
 
-    def centres(self, configs: np.ndarray) -> np.ndarray:
+    def centres(self, configs: np.ndarray, spheres: np.ndarray | None = None) -> np.ndarray:
         c = np.asarray(configs, dtype=float).reshape(-1, 3)
-        return c[None, :, :] + self.offsets[:, None, :]
+        off = self.offsets if spheres is None else self.offsets[np.asarray(spheres, dtype=np.int64)]
+        return c[None, :, :] + off[:, None, :]
 
     def point(self, configs: np.ndarray) -> np.ndarray:
         return np.asarray(configs, dtype=float).reshape(-1, 3)

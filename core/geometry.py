@@ -24,6 +24,7 @@ So a SOLID Max voxel is touched at a pose iff it is within the inflated radius, 
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from collections.abc import Sequence
 
@@ -38,6 +39,7 @@ EXACT_SLACK = 1e-9
 MAX_PROBES = 2**21
 
 Spheres = Sequence[tuple[Sequence[float], float]]
+_SERIALS = itertools.count()
 
 
 class StencilError(InputError):
@@ -48,6 +50,39 @@ def _rho_threshold(rho: np.ndarray, q: int) -> np.ndarray:
     # a hair of slack so that float rounding can only make the test more inclusive; an absent sphere (rho < 0,
     # a payload not carried at that pose) touches nothing
     return np.where(rho < 0, -1, np.floor((np.maximum(rho, 0) * q) ** 2 * (1 + 1e-12) + 1e-9)).astype(np.int64)
+
+
+def _probe_reach(rho_max: float, voxel_size: float) -> int:
+    """R, the probe offsets' range, for the largest inflated radius ``rho_max`` (voxels); refused past MAX_PROBES."""
+    reach = int(np.ceil(rho_max)) + 1
+    probes = (2 * reach + 1) ** 3
+    if probes > MAX_PROBES:
+        raise StencilError(f"a sphere of inflated radius {rho_max * voxel_size:.4g} m spans {2 * reach + 1} "
+                           f"Max-res voxels of {voxel_size:.4g} m per axis ({probes} probes per pose, over "
+                           f"the limit of {MAX_PROBES}); use a lower Max-resolution or smaller spheres")
+    return reach
+
+
+def _gap2(reach: int, q: int) -> np.ndarray:
+    """((2R+1) * Q,) int: the squared per-axis gap by (offset + R) * Q + sub-cell."""
+    o = np.arange(-reach, reach + 1)[:, None]
+    f = np.arange(q)[None, :]
+    gap = np.maximum(0, np.maximum(o * q - (f + 1), f - (o + 1) * q))
+    return (gap ** 2).ravel().astype(np.int64)
+
+
+def _pose_rows(cen: np.ndarray, radii: np.ndarray, infl: np.ndarray, present: np.ndarray | None, st: Stencil,
+               reach: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of spheres (k,) radii at centres (k, n, 3) metres with inflation (k, n) metres, for ``st``'s grid
+    and the probe reach ``reach``: (centre (k, n, 3) voxel units, centre voxel, sub-cell, rho, threshold)."""
+    c = (cen - st.translate) / st.voxel_size
+    cv = np.floor(c).astype(np.int64)
+    sub = np.clip(np.floor((c - cv) * st.q).astype(np.int64), 0, st.q - 1)
+    cv = np.clip(cv, -(reach + 1), st.max_res + reach)
+    rho = (radii[:, None] + st.clearance + infl) / st.voxel_size
+    if present is not None:
+        rho = np.where(present, rho, -1.0)
+    return c, cv, sub, rho, _rho_threshold(rho, st.q)
 
 
 def exact_limit(rho: np.ndarray) -> np.ndarray:
@@ -90,6 +125,11 @@ class Stencil:
     exact: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     #: the pose ids each add_poses / set_inflation touched, in order (what a cache of rows must look at again)
     edits: list[np.ndarray] = field(default_factory=list)
+    #: made by :meth:`with_spheres`: (the serial of the stencil it came from, keep (S,) the old id of each
+    #: sphere whose rows were copied or -1 for a new one, that stencil's len(edits) then); edits count anew
+    derived: tuple[int, np.ndarray, int] | None = field(default=None, repr=False, compare=False)
+    #: unique per object (a copy gets its own): what ``derived`` names, without keeping the old stencil alive
+    serial: int = field(init=False, repr=False, compare=False, default_factory=lambda: next(_SERIALS))
 
     @classmethod
     def build(cls, positions: np.ndarray, translate: np.ndarray, voxel_size: float, max_res: int,
@@ -122,23 +162,43 @@ class Stencil:
         cen = np.asarray(centres, dtype=float).reshape(len(radii), -1, 3)
         infl = np.broadcast_to(np.asarray(inflation, dtype=float), cen.shape[:2])
         rho = (radii[:, None] + clearance + infl) / voxel_size                                 # (S, P)
-        rho_max = float(rho.max()) if rho.size else 0.0
-        reach = int(np.ceil(rho_max)) + 1
-        probes = (2 * reach + 1) ** 3
-        if probes > MAX_PROBES:
-            raise StencilError(f"a sphere of inflated radius {rho_max * voxel_size:.4g} m spans {2 * reach + 1} "
-                               f"Max-res voxels of {voxel_size:.4g} m per axis ({probes} probes per pose, over "
-                               f"the limit of {MAX_PROBES}); use a lower Max-resolution or smaller spheres")
-        o = np.arange(-reach, reach + 1)[:, None]
-        f = np.arange(q)[None, :]
-        gap = np.maximum(0, np.maximum(o * q - (f + 1), f - (o + 1) * q))
+        reach = _probe_reach(float(rho.max()) if rho.size else 0.0, voxel_size)
         s = len(radii)
         st = cls(np.zeros((s, 0, 3)), np.zeros((s, 0, 3), dtype=np.int64),
-                 np.zeros((s, 0, 3), dtype=np.int64), reach, (gap ** 2).ravel().astype(np.int64),
+                 np.zeros((s, 0, 3), dtype=np.int64), reach, _gap2(reach, q),
                  np.zeros((s, 0), dtype=np.int64), np.zeros((s, 0)), max_res,
                  [float(r) for r in radii], [(0.0, 0.0, 0.0)] * s,
                  float(clearance), float(voxel_size), np.asarray(translate, dtype=float), q)
         st.add_poses(cen, infl, present)
+        return st
+
+    def with_spheres(self, keep: np.ndarray, radii: np.ndarray, centres: np.ndarray, inflation: np.ndarray,
+                     inflation_max: np.ndarray, present: np.ndarray | None = None) -> Stencil:
+        """The stencil of a robot whose spheres changed (a cover refinement), as :meth:`from_centres` would
+        build it, with only the new spheres' rows computed: sphere i is this stencil's sphere ``keep[i]`` (its
+        rows copied) or, where keep[i] = -1, the next new sphere. radii (S,) metres, every sphere; for the k
+        new ones: centres (k, P, 3) metres, inflation (k, P) metres, present (k, P) bool (None: everywhere);
+        inflation_max (S,) metres, each sphere's largest inflation over every pose (the probe reach follows
+        from it, as from_centres takes it). The copied rows are the old ones, exact rows not kept."""
+        keep = np.asarray(keep, dtype=np.int64)
+        radii = np.asarray(radii, dtype=float).reshape(-1)
+        new = np.flatnonzero(keep < 0)
+        # per sphere the largest rho over its poses: the rounding is monotone, so this is from_centres' max
+        rho_top = (radii + self.clearance + np.asarray(inflation_max, dtype=float)) / self.voxel_size
+        reach = _probe_reach(float(rho_top.max()) if len(rho_top) else 0.0, self.voxel_size)
+        old = np.maximum(keep, 0)
+        centre, rho, sub, thr = self.centre[old], self.rho[old], self.subcell[old], self.threshold[old]
+        cv = (self.centre_voxel[old] if reach == self.probe_reach
+              else np.clip(np.floor(centre).astype(np.int64), -(reach + 1), self.max_res + reach))
+        rows = _pose_rows(np.asarray(centres, dtype=float).reshape(len(new), -1, 3), radii[new],
+                          np.broadcast_to(np.asarray(inflation, dtype=float), (len(new), self.n_poses)),
+                          None if present is None else np.asarray(present, dtype=bool), self, reach)
+        for arr, part in zip((centre, cv, sub, rho, thr), rows, strict=True):
+            arr[new] = part
+        st = Stencil(centre, cv, sub, reach, _gap2(reach, self.q), thr, rho, self.max_res,
+                     [float(r) for r in radii], [(0.0, 0.0, 0.0)] * len(radii), self.clearance, self.voxel_size,
+                     self.translate, self.q)
+        st.derived = (self.serial, keep, len(self.edits))
         return st
 
     # ------------------------------------------------------------ building and changing rows
@@ -153,19 +213,13 @@ class Stencil:
         cen = np.asarray(centres, dtype=float)
         if cen.ndim == 2:  # pose points of a translating gripper
             cen = cen[None, :, :] + np.asarray(self.offsets_m, dtype=float)[:, None, :]
-        c = (cen - self.translate) / self.voxel_size
-        cv = np.floor(c).astype(np.int64)
-        sub = np.clip(np.floor((c - cv) * self.q).astype(np.int64), 0, self.q - 1)
-        cv = np.clip(cv, -(self.probe_reach + 1), self.max_res + self.probe_reach)
-        infl = self._rows_inflation(inflation, cen.shape[1])
-        rho = (np.asarray(self.radii)[:, None] + self.clearance + infl) / self.voxel_size
-        if present is not None:
-            rho = np.where(present, rho, -1.0)
+        c, cv, sub, rho, thr = _pose_rows(cen, np.asarray(self.radii), self._rows_inflation(inflation, cen.shape[1]),
+                                          present, self, self.probe_reach)
         self.centre = np.concatenate([self.centre, c], axis=1)
         self.centre_voxel = np.concatenate([self.centre_voxel, cv], axis=1)
         self.subcell = np.concatenate([self.subcell, sub], axis=1)
         self.rho = np.concatenate([self.rho, rho], axis=1)
-        self.threshold = np.concatenate([self.threshold, _rho_threshold(rho, self.q)], axis=1)
+        self.threshold = np.concatenate([self.threshold, thr], axis=1)
         self.edits.append(np.arange(self.n_poses - cen.shape[1], self.n_poses))
 
     def set_inflation(self, poses: np.ndarray, inflation: np.ndarray) -> None:
@@ -204,7 +258,7 @@ class Stencil:
         return dataclasses.replace(self, centre=self.centre.copy(), centre_voxel=self.centre_voxel.copy(),
                                    subcell=self.subcell.copy(), threshold=self.threshold.copy(),
                                    rho=self.rho.copy(), exact=dict(self.exact),
-                                   edits=list(self.edits))
+                                   edits=list(self.edits), derived=None)
 
     # ------------------------------------------------------------ queries
 

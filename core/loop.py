@@ -19,7 +19,7 @@ from .abstraction import Abstraction, Snapshot
 from .counterexample import Counterexample, analyse
 from .contact import FLOAT_TOL, Contact
 from .backend import Backend
-from .body import Body, SphereBody
+from .body import Body, SphereBody, pose_inflation
 from .encode import AbstractionView, Encoding, build_model
 from .geometry import Stencil, union_rows
 from .grid import VoxelGrid
@@ -460,9 +460,21 @@ def _rebuild(problem: Problem, body: Body, graph: PoseGraph, old: Stencil, unres
     set aside keep no inflation."""
     g = problem.grid
     cfg = graph.configs
-    stencil = Stencil.from_centres(body.centres(cfg), body.radii, body.inflation(cfg, graph.edges(), graph.n_poses),
-                                   g.translate, g.voxel_size, g.resolution, old.clearance,
-                                   present=body.present(graph.segment_of, graph.segment_names, graph.successors))
+    present = body.present(graph.segment_of, graph.segment_names, graph.successors)
+    origin = body.sphere_origin
+    if (not envelope and origin is not None and len(origin) == body.n_spheres and old.n_poses == graph.n_poses
+            and np.array_equal(np.asarray(old.radii)[np.maximum(origin, 0)][origin >= 0], body.radii[origin >= 0])):
+        # only the new spheres' rows are computed; the kept ones are the old stencil's (the same numbers)
+        new = np.flatnonzero(origin < 0)
+        edges = graph.edges()
+        half = body.half_bounds(cfg, edges)
+        top = half.max(axis=1) if half.shape[1] else np.zeros(body.n_spheres)
+        stencil = old.with_spheres(origin, body.radii, body.centres(cfg, new),
+                                   pose_inflation(half[new], edges, graph.n_poses), top,
+                                   None if present is None else present[new])
+    else:
+        stencil = Stencil.from_centres(body.centres(cfg), body.radii, body.inflation(cfg, graph.edges(), graph.n_poses),
+                                       g.translate, g.voxel_size, g.resolution, old.clearance, present=present)
     if unresolved:
         aside = np.array(sorted(unresolved), dtype=np.int64)
         stencil.set_inflation(aside, np.zeros(len(aside)))

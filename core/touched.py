@@ -187,26 +187,30 @@ class TouchedRows:
     def __init__(self) -> None:
         self._stencil: Any = None
         self._abstraction: Any = None
+        self._serial = -1
 
     def rows(self, stencil: Stencil, abstraction: Abstraction
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(first (P,), count (P,), voxel (E, 3) int, sphere (E,) int): pose p lists its entries at
         first[p] .. first[p] + count[p] - 1, sphere by sphere, each sphere's coarsest leaf first, then by corner;
         each entry is the leaf's Max voxel nearest that sphere's centre (the sphere touches it)."""
-        same = (self._stencil is not None and self._stencil() is stencil
-                and self._abstraction is not None and self._abstraction() is abstraction)
-        if not same:
-            self._fresh(stencil, abstraction)
-        else:
+        same_a = self._abstraction is not None and self._abstraction() is abstraction
+        d = stencil.derived
+        if same_a and self._stencil is not None and self._stencil() is stencil:
             self._follow_refinements(abstraction)
             self._follow_edits(stencil, abstraction)
+        elif same_a and d is not None and d[0] == self._serial and d[2] == self._edits:
+            # the spheres changed (a cover refinement) on the stencil held, every edit of it already followed
+            self._follow_spheres(stencil, abstraction)
+        else:
+            self._fresh(stencil, abstraction)
         return _assemble(stencil, self._sph, self._pose, self._lo, self._size)
 
     # ------------------------------------------------------------ from scratch
 
     def _fresh(self, stencil: Stencil, abstraction: Abstraction) -> None:
         self._stencil, self._abstraction = weakref.ref(stencil), weakref.ref(abstraction)
-        self._edits, self._log = len(stencil.edits), len(abstraction.log)
+        self._serial, self._edits, self._log = stencil.serial, len(stencil.edits), len(abstraction.log)
         c, lim = _rows_of(stencil)
         self._box = _reach_box(c, lim)
         self._leaf_lo, self._leaf_size = solid_leaves_in(abstraction, *self._box)
@@ -275,6 +279,33 @@ class TouchedRows:
         self._drop(np.isin(self._pose, poses))
         r, l_ = touching_pairs(c, lim, self._leaf_lo, self._leaf_size)
         self._add(sph[r], pose[r], self._leaf_lo[l_], self._leaf_size[l_])
+
+    def _follow_spheres(self, stencil: Stencil, a: Abstraction) -> None:
+        """Move to ``stencil``, made by ``Stencil.with_spheres`` from the one held (which may be gone): a kept
+        sphere's rows are the old ones (copied), so its entries only take its new id and follow the leaves split
+        since; a new sphere's rows are tested afresh against the current leaves; then the new stencil's edits."""
+        keep = stencil.derived[1]  # type: ignore[index]  # the caller checked it
+        kept = np.flatnonzero(keep >= 0)
+        new_id = np.full(int(max(keep.max(initial=-1), self._sph.max(initial=-1))) + 1, -1, dtype=np.int64)
+        new_id[keep[kept]] = kept
+        ids = new_id[self._sph]
+        self._drop(ids < 0)
+        self._sph = ids[ids >= 0]
+        self._stencil, self._serial, self._edits = weakref.ref(stencil), stencil.serial, 0
+        self._follow_refinements(a)  # on the kept rows, which are the old ones
+        sph = np.repeat(np.flatnonzero(keep < 0), stencil.n_poses)
+        pose = np.tile(np.arange(stencil.n_poses), len(sph) // max(1, stencil.n_poses))
+        c, lim = stencil.centre[sph, pose], exact_limit(stencil.rho[sph, pose])
+        there = lim >= 0  # an absent sphere touches nothing
+        sph, pose, c, lim = sph[there], pose[there], c[there], lim[there]
+        if len(sph):
+            lo, hi = _reach_box(c, lim)
+            if np.any(lo < self._box[0]) or np.any(hi > self._box[1]):  # beyond the leaves kept: start again
+                self._fresh(stencil, a)
+                return
+            r, l_ = touching_pairs(c, lim, self._leaf_lo, self._leaf_size)
+            self._add(sph[r], pose[r], self._leaf_lo[l_], self._leaf_size[l_])
+        self._follow_edits(stencil, a)
 
     def _drop(self, mask: np.ndarray) -> None:
         keep = ~mask

@@ -120,3 +120,60 @@ def test_poses_touching_solid_is_the_exact_test_against_every_solid_voxel(proble
     assert 0 < len(want) < st.n_poses  # the example's motion both touches and clears the cell
     sub = np.arange(0, st.n_poses, 3)
     assert poses_touching_solid(st, a, sub).tolist() == [p for p in want if p % 3 == 0]
+
+
+def _stencil_from_scratch(problem, body, graph, unresolved):
+    """What the loop built after a cover refinement before with_spheres: every sphere's rows anew."""
+    from voxcegar.core.geometry import Stencil
+    g, cfg = problem.grid, graph.configs
+    st = Stencil.from_centres(body.centres(cfg), body.radii, body.inflation(cfg, graph.edges(), graph.n_poses),
+                              g.translate, g.voxel_size, g.resolution, problem.stencil.clearance,
+                              present=body.present(graph.segment_of, graph.segment_names, graph.successors))
+    aside = np.array(sorted(unresolved), dtype=np.int64)
+    if len(aside):
+        st.set_inflation(aside, np.zeros(len(aside)))
+    return st
+
+
+def test_lists_follow_cover_refinements_entry_for_entry():
+    """An arm's cover split (the stencil made by with_spheres, only the new spheres' rows computed): the stencil
+    is the one built from scratch, number for number, and the lists kept across it (leaf splits and edits in
+    between) are the lists from scratch."""
+    from conftest import need
+    from voxcegar.core.loop import _rebuild
+    need("yourdfpy")
+    need("trimesh")
+    problem = load_problem(Path(__file__).resolve().parents[1] / "examples" / "ur5_cell" / "collision.toml", 32)
+    body, graph, stencil = problem.body.copy(), problem.graph, problem.stencil.copy()
+    a = Abstraction(problem.grid, 4)
+    kept = TouchedRows()
+    rng = np.random.default_rng(3)
+    unresolved: dict[int, str] = {}
+    derived = 0
+    for step in range(8):
+        got = kept.rows(stencil, a)
+        want = touched_rows(stencil, a)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+        first, count, vox, sph = want
+        for e in rng.choice(len(vox), min(2, len(vox)), replace=False) if len(vox) else []:
+            leaf = a.leaf_of(tuple(vox[e]))  # leaves split before the cover: followed on the kept rows
+            if leaf.res < a.max_res and a.is_leaf(leaf):
+                a.refine(leaf)
+        if step % 3 == 2:  # poses set aside (as the loop does): an edit of the old stencil, followed first
+            aside = rng.choice(stencil.n_poses, 4, replace=False)
+            unresolved.update({int(p): "set aside" for p in aside})
+            stencil.set_inflation(aside, np.zeros(len(aside)))
+        # split the spheres of some entries (those that touch something) and one at random
+        split = set(sph[rng.choice(len(sph), min(3, len(sph)), replace=False)].tolist()) if len(sph) else set()
+        assert body.refine_spheres(sorted(split | {int(rng.integers(body.n_spheres))})) > 0
+        stencil, _ = _rebuild(problem, body, graph, stencil, unresolved, envelope=False)
+        derived += stencil.derived is not None
+        scratch = _stencil_from_scratch(problem, body, graph, unresolved)
+        for f in ("centre", "centre_voxel", "subcell", "threshold", "rho", "gap2"):
+            np.testing.assert_array_equal(getattr(stencil, f), getattr(scratch, f), err_msg=f)
+        assert (stencil.probe_reach, stencil.radii) == (scratch.probe_reach, scratch.radii)
+    assert derived == 8 and a.refinements > 4
+    for g, w in zip(kept.rows(stencil, a), touched_rows(stencil, a), strict=True):
+        np.testing.assert_array_equal(g, w)
+    assert as_set(a, kept.rows(stencil, a)) == brute_force(stencil, a)

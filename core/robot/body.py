@@ -117,17 +117,22 @@ class ArmBody(Body):
         """Split cover spheres into the spheres of their cells' halves (:func:`.cells.split`); returns how many
         were split (a sphere shape, or one already tiny, is not). Sphere ids change."""
         done = 0
+        # per part, the old id of each of its spheres (-1: a new one), kept in step with its cells
+        origin = [np.flatnonzero(self.sphere_part == i).tolist() for i in range(len(self.parts))]
         for s in sorted({int(x) for x in spheres}, reverse=True):  # last first: earlier ids stay valid
-            part = self.parts[int(self.sphere_part[s])]
-            k = int(s - np.flatnonzero(self.sphere_part == self.sphere_part[s])[0])
+            pi = int(self.sphere_part[s])
+            part = self.parts[pi]
+            k = int(s - np.flatnonzero(self.sphere_part == pi)[0])
             i, lo, hi = part.cells[k]
             kids = split(part.shapes[i], lo, hi)
             if kids:
                 part.cells[k:k + 1] = [(i, a, b) for a, b in kids]
+                origin[pi][k:k + 1] = [-1] * len(kids)
                 done += 1
         if done:
             self.cover_refinements += done
             self._index()
+            self.sphere_origin = np.array([o for part in origin for o in part], dtype=np.int64)
         return done
 
     def refine_sphere(self, s: int) -> bool:
@@ -206,20 +211,34 @@ class ArmBody(Body):
     def _frames(self, configs: np.ndarray) -> dict[str, np.ndarray]:
         return link_transforms(self.arm, np.asarray(configs, dtype=float).reshape(-1, self.arm.dof))
 
-    def centres(self, configs: np.ndarray) -> np.ndarray:
+    def centres(self, configs: np.ndarray, spheres: np.ndarray | None = None) -> np.ndarray:
         frames = self._frames(configs)
-        out = []
-        for p in self.parts:
-            T = frames[p.link]                                                   # (n, 4, 4)
-            out.append(np.einsum("nij,kj->kni", T[:, :3, :3], p.centres) + T[None, :, :3, 3])
-        return np.concatenate(out, axis=0)
+        if spheres is None:
+            out = []
+            for p in self.parts:
+                T = frames[p.link]                                               # (n, 4, 4)
+                out.append(np.einsum("nij,kj->kni", T[:, :3, :3], p.centres) + T[None, :, :3, 3])
+            return np.concatenate(out, axis=0)
+        sel = np.asarray(spheres, dtype=np.int64)
+        res = np.empty((len(sel), len(next(iter(frames.values()))), 3))
+        for i, p in enumerate(self.parts):  # the same arithmetic per sphere as above
+            mine = np.flatnonzero(self.sphere_part[sel] == i)
+            if len(mine):
+                T = frames[p.link]
+                res[mine] = np.einsum("nij,kj->kni", T[:, :3, :3], self.local[sel[mine]]) + T[None, :, :3, 3]
+        return res
 
     def point(self, configs: np.ndarray) -> np.ndarray:
         return self._frames(configs)[self.tool][:, :3, 3]
 
     def step_bounds(self, ca: np.ndarray, cb: np.ndarray) -> np.ndarray:
         dq = np.abs(np.asarray(cb, float).reshape(-1, self.arm.dof) - np.asarray(ca, float).reshape(-1, self.arm.dof))
-        return self.coeff @ dq.T
+        # summed joint by joint, not by BLAS (whose rounding follows the matrix's shape): a sphere's bound is the
+        # same number however many spheres there are, so rows kept across a cover refinement stay exact
+        out = self.coeff[:, :1] * dq[None, :, 0]
+        for j in range(1, self.arm.dof):
+            out += self.coeff[:, j:j + 1] * dq[None, :, j]
+        return out
 
     def sampling(self, step: float) -> dict:
         """build_pose_graph's keywords: joint-space sampling so that no sphere point moves more than ``step``."""
