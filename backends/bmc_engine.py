@@ -58,6 +58,9 @@ class Path:
         self.solver: Any = None
         self.states: list[dict[str, Any]] = []
         self.inputs: list[dict[str, Any]] = []
+        # link literals l_k -> S* = s_k to the bad copy's state S* (the same symbols in every check): asserted
+        # with the path, once, not again in every check (10^5 of them on a long cycle)
+        self.links: list[Any] = []
         self.checks = 0
 
 
@@ -90,10 +93,9 @@ class Engine:
         # base solver: the path s_0..s_k (kept in ``path``), and in a pushed scope this check's
         # bad copy (S*, I*), its link literals l_k -> S* = s_k and range selectors (``scoped``)
         self.base: Any = None
-        self.star_s = self.tr.frame(f"bs{self.tag}", self.svars)
+        self.star_s = self.tr.frame("bs", self.svars)
         self.star_i = self.tr.frame(f"bi{self.tag}", self.ivars)
         self.bad_parts: list[tuple[str, Any]] = []
-        self.links: list[Any] = []
         self.scoped: list[Any] = []
         self.pushed = False
         self.last_range: tuple[int, int] | None = None  # the depths of the last base query
@@ -228,6 +230,7 @@ class Engine:
             path.states.append(self.tr.frame("s0", self.svars))
             for f in self._init(path.states[0]) + self.tr.domain(path.states[0]):
                 path.solver.add_assertion(f)
+            path.solver.add_assertion(self._link(0))
         self.base = path.solver
         bad, self.bad_parts = self._bad(self.star_s, self.star_i)
         self.base.push()
@@ -297,12 +300,12 @@ class Engine:
 
     def _unroll(self, depth: int) -> None:
         """Extend the base path to s_0..s_depth (with a link literal per state)."""
-        m = self.mgr
         if len(self.path.states) <= depth:
             # the path lives below this check's scope: pop, extend (in chunks, for the next
             # checks too), push and restore the scope
             cap = self.diameter if self.diameter is not None else self.b.opts["max_depth"]
-            target = max(depth, min(cap, len(self.path.states) - 1 + 32))
+            # grow geometrically: each extension pops and re-pushes this check's scope (z3: 0.1 s a push)
+            target = max(depth, min(cap, 2 * (len(self.path.states) - 1) + 32))
             self.base.pop()
             self.pushed = False
             while len(self.path.states) <= target:
@@ -313,15 +316,21 @@ class Engine:
                     self.base.add_assertion(f)
                 self.path.inputs.append(i_k)
                 self.path.states.append(s_n)
+                self.base.add_assertion(self._link(k + 1))
             self.base.push()
             self.pushed = True
             for f in self.scoped:
                 self.base.add_assertion(f)
-        while len(self.links) <= depth:
-            k = len(self.links)
-            link = m.FreshSymbol(template=f"link{self.tag}_{k}_%d")
-            self._scoped(m.Implies(link, self._same(self.star_s, self.path.states[k])))
-            self.links.append(link)
+
+    def _link(self, k: int) -> Any:
+        """The implication l_k -> S* = s_k (l_k appended to the path's links)."""
+        link = self.mgr.Symbol(f"link_{k}")
+        self.path.links.append(link)
+        return self.mgr.Implies(link, self._same(self.star_s, self.path.states[k]))
+
+    @property
+    def links(self) -> list[Any]:
+        return self.path.links
 
     def _base_range(self, lo: int, hi: int) -> bool:
         """Is there a counterexample whose last step is at a depth in lo..hi?"""
