@@ -79,3 +79,17 @@ def test_printer_is_readable():
     assert format_expr(e) == "!(x + 1 <= 3 & y = 2)"
     text = format_model(M)
     assert "state x : -9..9" in text and "invariant ok := TRUE" in text
+
+
+def test_cone_keeps_what_init_next_and_invariants_read():
+    """An observable define (read by no transition or invariant) is left out; what the property reads, through
+    defines, stays; a model with nothing to drop is returned as it is."""
+    p, k = Var("p"), Var("k")
+    m = Model("cone", {"p": IntType(0, 3)}, inputs={"k": IntType(0, 2)},
+              defines={"count": Lookup((1, 0, 2, 0), p, 0), "hit": k.lt(Var("count")),
+                       "voxel": Lookup((7, 8, 9), Var("count") + k, 0), "succ": Ite(p.lt(3), p + 1, p)},
+              init={"p": (Const(0),)}, next={"p": (Var("succ"),)}, invariants={"ok": Not(Var("hit"))}).validate()
+    c = m.cone().validate()
+    assert set(c.defines) == {"count", "hit", "succ"}
+    assert m.defines["voxel"] is not None and c.state == m.state and c.inputs == m.inputs
+    assert c.cone() is c
