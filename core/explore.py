@@ -25,6 +25,8 @@ BITMAP_STATES = 1 << 28
 # transitions (states x next-inputs x next-option combinations) up to this many are computed for every state
 # at once and searched in C (scipy), instead of layer by layer: a long motion has one layer per pose
 WHOLE_GRAPH_TRANSITIONS = 1 << 23
+# ... and from this many on: below it the layered search is quicker than importing scipy (0.25 s)
+WHOLE_GRAPH_MIN = 1 << 14
 
 
 def domain_values(t: Any) -> np.ndarray:
@@ -200,7 +202,7 @@ class Exploration:
         self._whole = False
         self._sizes: np.ndarray | None = None
         combos = int(np.prod([len(model.next[v]) for v in space.names])) if space.names else 1
-        if space.total * grid.size * combos <= WHOLE_GRAPH_TRANSITIONS:
+        if WHOLE_GRAPH_MIN <= space.total * grid.size * combos <= WHOLE_GRAPH_TRANSITIONS:
             self._whole_graph()
 
     def _whole_graph(self) -> None:

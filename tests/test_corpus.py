@@ -47,3 +47,22 @@ def test_corpus_as_words(backend, name, build, verdict, length):
             assert res.trace.length == length
     else:
         assert res.proof is not None
+
+
+@pytest.mark.parametrize("name,build,verdict,length", CORPUS, ids=[c[0] for c in CORPUS])
+def test_explicit_whole_graph_and_layered_search_give_the_same_trace(monkeypatch, name, build, verdict, length):
+    """The explicit backend searches small state spaces layer by layer and larger ones whole (in C): both pick
+    the same parents, so the same counterexample, step for step."""
+    from voxcegar.backends.explicit import ExplicitBackend
+    from voxcegar.core import explore
+    if "explicit" in REFUSALS.get(name, ()):
+        return
+    model = build().validate()
+    out = []
+    for lo, hi in ((0, 1 << 23), (1 << 40, 1 << 40)):   # whole graph always, never
+        monkeypatch.setattr(explore, "WHOLE_GRAPH_MIN", lo)
+        monkeypatch.setattr(explore, "WHOLE_GRAPH_TRANSITIONS", hi)
+        out.append(ExplicitBackend().check(model, timeout=60))
+    assert out[0].verdict is out[1].verdict is verdict
+    if verdict is Verdict.UNSAFE:
+        assert out[0].trace.steps == out[1].trace.steps and out[0].trace.length == length
