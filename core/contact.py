@@ -17,8 +17,10 @@ The first contact along a step, the least ``t`` with ``f(t) <= r^2``, lies befor
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +41,56 @@ def point_box_distance(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
     """
     gap = np.maximum(0.0, np.maximum(lo - p, p - hi))
     return np.sqrt(np.sum(gap * gap, axis=-1))
+
+
+def boxes_within(p: np.ndarray, radius: np.ndarray, lo: np.ndarray, size: float,
+                 tree: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (point i, cube j) among which is every cube [lo_j, lo_j + size] within ``radius[i]`` of ``p[i]``
+    (its centre is then within radius + half the diagonal; the search adds a margin far above the rounding).
+
+    p : (k, 3) metres; radius : (k,) metres; lo : (n, 3) metres; ``tree``: a cKDTree of the cube centres,
+    if made already -> (i (m,), j (m,)) int, by point, each point's cubes in increasing index."""
+    from scipy.spatial import cKDTree
+    p = np.asarray(p, dtype=float).reshape(-1, 3)
+    if tree is None:
+        tree = cKDTree(lo + 0.5 * size)
+    r = np.asarray(radius, dtype=float) + 0.5 * np.sqrt(3.0) * size
+    lists = tree.query_ball_point(p, r + 1e-9 * (1.0 + np.abs(r)), return_sorted=True)
+    counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(p))
+    ia = np.repeat(np.arange(len(p)), counts)
+    ib = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(counts.sum()))
+    return ia, ib
+
+
+def nearest_boxes(p: np.ndarray, lo: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's least distance to the closed cubes [lo, lo + size], and the first cube (lowest index) at it:
+    what an argmin over the dense (k, n) distances gives, from a k-d tree of the cube centres.
+
+    p : (k, 3) metres; lo : (n, 3) metres, n > 0; size metres -> (distance (k,) metres, cube index (k,)).
+    A cube no farther than the cube of the nearest centre (at most its centre distance dc) is within dc, so
+    only :func:`boxes_within` dc are measured, by :func:`point_box_distance` as the dense way does."""
+    from scipy.spatial import cKDTree
+    p = np.asarray(p, dtype=float).reshape(-1, 3)
+    tree = cKDTree(lo + 0.5 * size)
+    dc, _ = tree.query(p)
+    ia, ib = boxes_within(p, dc, lo, size, tree)
+    d = point_box_distance(p[ia], lo[ib], lo[ib] + size)
+    order = np.lexsort((ib, d, ia))                    # per point: the least distance, then the lowest index
+    first = order[np.searchsorted(ia, np.arange(len(p)))]
+    return d[first], ib[first]
+
+
+def least_within(p: np.ndarray, radius: np.ndarray, lo: np.ndarray, size: float, offset: np.ndarray,
+                 per_box: bool = False) -> np.ndarray:
+    """min over pairs of ``point_box_distance - offset[i]``, per point (k,) or per cube (n,) with ``per_box``,
+    exact wherever some cube is within ``radius[i]`` of point i that attains it; inf, or a value above
+    that reach, elsewhere (only :func:`boxes_within` pairs are measured). The dense minimum's numbers."""
+    ia, ib = boxes_within(p, radius, lo, size)
+    out = np.full(len(lo) if per_box else len(p), np.inf)
+    if len(ia):
+        v = point_box_distance(p[ia], lo[ib], lo[ib] + size) - np.asarray(offset, dtype=float)[ia]
+        np.minimum.at(out, ib if per_box else ia, v)
+    return out
 
 
 def _sq_dist_at(a: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -198,3 +198,34 @@ def test_review_cases(tmp_path, backend):
         waypoints = [[0.1, 0.45 - 0.05, 0.55], [0.9, 0.45 - 0.05, 0.55]]
     """.replace("0.45 - 0.05", "0.4"))
     assert cli("verify", long_step, "--backend", backend, "--base", 2, "--quiet").returncode == 0
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_tree_searches_give_the_dense_minimum_number_for_number(seed):
+    """nearest_boxes and least_within (k-d tree of the voxel centres, only near pairs measured) are the dense
+    (points x voxels) minimum: the same distances, the same first voxel at the least one, ties included."""
+    from voxcegar.core.contact import least_within, nearest_boxes, point_box_distance
+    rng = np.random.default_rng(seed)
+    vs = 0.00625
+    vox = np.unique(rng.integers(0, 12, size=(300, 3)), axis=0)
+    lo = np.array([0.1, -0.2, 0.3]) + vox * vs
+    # points inside, on faces and corners (ties between voxels), and far out
+    p = np.concatenate([rng.uniform(-0.02, 0.1, size=(60, 3)) + lo.min(axis=0), lo[:10], lo[10:20] + [vs / 2, 0, 0],
+                        [lo.min(axis=0) - 0.3]])
+    d = point_box_distance(p[:, None, :], lo[None], lo[None] + vs)                     # (k, n) the dense way
+    got_d, got_j = nearest_boxes(p, lo, vs)
+    np.testing.assert_array_equal(got_d, d.min(axis=1))
+    np.testing.assert_array_equal(got_j, np.argmin(d, axis=1))
+    r = rng.uniform(0.0, 0.02, size=len(p))
+    off = rng.uniform(0.0, 0.01, size=len(p))
+    reach = rng.uniform(0.0, 0.03, size=len(p))
+    v = d - off[:, None]
+    per_point = least_within(p, reach, lo, vs, off)
+    near = d.min(axis=1) <= reach
+    np.testing.assert_array_equal(per_point[near], v.min(axis=1)[near])
+    assert np.all(per_point[~near] >= v.min(axis=1)[~near])
+    per_box = least_within(p, r + 0.01, lo, vs, off, per_box=True)
+    attained = np.argmin(v, axis=0)
+    ok = d[attained, np.arange(len(lo))] <= (r + 0.01)[attained]                # the best point is within reach
+    np.testing.assert_array_equal(per_box[ok], v.min(axis=0)[ok])
+    assert np.all(per_box >= v.min(axis=0))

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..body import Body
-from ..contact import Contact, contact_reach, point_box_distance, solid_voxels_near
+from ..contact import Contact, contact_reach, least_within, nearest_boxes, point_box_distance, solid_voxels_near
 from .cells import cell_sphere, initial_cells, split
 from .kinematics import link_transforms, motion_coefficients
 from .shapes import shape_box_witness
@@ -263,14 +263,10 @@ class ArmBody(Body):
             vox = solid_voxels_near(occ, translate, vs, (c - pad).min(axis=0), (c + pad).max(axis=0))
             if not len(vox):
                 continue
-            lo = translate + vox * vs
-            for a in range(0, len(vox), 1 << 16):  # (k, n) distances, a bounded slice of voxels at a time
-                d = point_box_distance(c[:, None, :], lo[None, a:a + (1 << 16)], lo[None, a:a + (1 << 16)] + vs)
-                k = np.argmin(d, axis=1)
-                dk = d[np.arange(len(sel)), k] - r
-                better = dk < gaps[sel]
-                gaps[sel[better]] = dk[better]
-                which[sel[better]] = vox[a + k[better]]
+            # each sphere's nearest voxel of the window, measured only near it (not spheres x voxels)
+            d, k = nearest_boxes(c, translate + vox * vs, vs)
+            gaps[sel] = d - r
+            which[sel] = vox[k]
         return gaps, which
 
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
@@ -289,9 +285,20 @@ class ArmBody(Body):
     def _part_gaps(self, centres: np.ndarray, horizon: np.ndarray, clearance: float, occ: np.ndarray,
                    translate: np.ndarray, vs: float, parts: list[int] | None = None) -> np.ndarray:
         """(P,) metres: a lower bound of each part's margin (distance of the padded shape beyond the clearance
-        from every SOLID voxel) from its cover at ``centres`` (S, 3), looking ``horizon`` (P,) metres out."""
-        far = horizon[self.sphere_part] + clearance + vs
-        gaps, _ = self._sphere_gaps(centres, far, occ, translate, vs, parts)
+        from every SOLID voxel) from its cover at ``centres`` (S, 3), looking ``horizon`` (P,) metres out: the
+        least over its spheres of (distance to a SOLID voxel - radius - clearance) where that is at most the
+        horizon (+1e-12), else a larger value or inf (the caller asks only which parts come that near)."""
+        gaps = np.full(self.n_spheres, np.inf)
+        for i in range(len(self.parts)) if parts is None else parts:
+            sel = np.flatnonzero(self.sphere_part == i)
+            if not len(sel):
+                continue
+            c, r = centres[sel], self.radii[sel]
+            reach = r + (clearance + float(horizon[i]) + 1e-12)
+            pad = (reach + 1e-9 * (1.0 + reach))[:, None]
+            vox = solid_voxels_near(occ, translate, vs, (c - pad).min(axis=0), (c + pad).max(axis=0))
+            if len(vox):
+                gaps[sel] = least_within(c, reach, translate + vox * vs, vs, r)
         out = np.full(len(self.parts), np.inf)
         np.minimum.at(out, self.sphere_part, gaps - clearance)
         return out
@@ -317,8 +324,9 @@ class ArmBody(Body):
                 lo = translate + vox * voxel_size
                 # a lower bound per voxel from the cover (it contains the padded shape); only voxels some
                 # sphere comes near, nearest first, in batches until the bound passes the best witness
-                d = point_box_distance(cw[:, None, :], lo[None], lo[None] + voxel_size) - p.radii[:, None]
-                lb_cover = d.min(axis=0) + self.padding                            # of the bare shapes
+                # (measured only where a voxel may be kept: the same numbers as over every sphere and voxel)
+                lb_cover = least_within(cw, p.radii + (reach + horizon - self.padding), lo, voxel_size, p.radii,
+                                        per_box=True) + self.padding               # of the bare shapes
                 keep = np.flatnonzero(lb_cover <= reach + horizon)
                 for shape in p.shapes if len(keep) else []:
                     # per shape a sharper lower bound (its bounding box); a witness only where it may touch
