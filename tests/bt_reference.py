@@ -991,18 +991,19 @@ class Timeout(Decorator):
 
 
 class SubTree(Decorator):
-    """subtree_node.cpp, a pass-through; the front end's ``_init`` (literal ports) runs when ticked while IDLE."""
+    """subtree_node.cpp, a pass-through. Its literal ports (the front end's ``_init``) are written into the
+    blackboard once, here, as the tree is built: ``XMLParser::PImpl::recursivelyCreateSubtree`` calls
+    ``new_bb->set(attr_name, value)`` when it creates the SubTree, and ``SubTreeNode::tick`` never writes them."""
 
     def __init__(self, *a: Any) -> None:
         super().__init__(*a)
         code = self.bt.attrs.get("_init")
-        self.init = parse_script(code, self.bt.file, self.bt.line) if code else None
+        if code:
+            self.ctx.run(parse_script(code, self.bt.file, self.bt.line))
 
     def tick(self) -> str:
         if self.status == IDLE:
             self.status = RUNNING
-            if self.init is not None:
-                self.ctx.run(self.init)
         s = self.child.execute_tick()
         if s in COMPLETED:
             self.reset_child()

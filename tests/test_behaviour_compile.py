@@ -12,6 +12,7 @@ import pytest
 from conftest import require_backend
 from voxcegar.core.behaviour.compile import CompiledBehaviour, compile_behaviour
 from voxcegar.core.behaviour.spec import BehaviourSpec, MotionType
+from voxcegar.core.behaviour.tick import Ticker
 from voxcegar.core.behaviour.tree import BehaviourError, BtNode
 from voxcegar.core.motion import sample_polyline
 
@@ -183,8 +184,10 @@ def test_a_blackboard_target_and_a_protective_stop():
     assert ends == [(0.0, "FAILURE", 2), (0.01, "FAILURE", 3), (0.02, "FAILURE", 4), (0.03, "SUCCESS", 5)]
 
 
-def test_subtree_init_runs_when_ticked_idle():
+def test_subtree_literal_ports_are_in_the_initial_blackboard():
+    # a SubTree's _init (its literal ports) is written once, as BehaviorTree.CPP sets them when the tree is created
     sub = N("SubTree", N("MoveL", target="{Sub.goal}"), name="Sub", _init="Sub.goal := 'C'")
+    assert Ticker(spec(sub)).initial_bb() == {"Sub.goal": "C"}
     cb = compile_behaviour(spec(sub))
     (run,) = executions(cb, 10)
     assert [step[1] for step in run[:-1]] == [(0.0, 0.01, 0.0), (0.0, 0.02, 0.0), (0.0, 0.02, 0.0)]

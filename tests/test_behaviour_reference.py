@@ -301,13 +301,13 @@ def test_a_motion_as_while_do_else_condition_keeps_its_success(tmp_path):
 
 
 def test_subtree_ports(tmp_path):
-    # a literal port runs as the SubTree's _init each time it starts; a remapped port is the parent's entry
+    # a literal port is the subtree's own entry, set when the tree is created; a remapped port is the parent's
     spec = spec_of(tmp_path, """<Sequence>
   <Script code="g := 'c'"/>
   <SubTree ID="Go" goal="a"/>
   <SubTree ID="Go" goal="{g}"/>
 </Sequence>""", extra='<BehaviorTree ID="Go"><MoveL target="{goal}"/></BehaviorTree>\n')
-    # Go[1]: goal := 'a' (the _init), 3 poses to a, SUCCESS; Go[2] in the same tick: goal is g = 'c',
+    # Go[1]: goal = 'a' (set at creation), 3 poses to a, SUCCESS; Go[2] in the same tick: goal is g = 'c',
     # |a -> c| = 0.361 -> 4 poses
     p = "MainTree/Sequence"
     m1, m2 = f"{p}/Go[1]/MoveL", f"{p}/Go[2]/MoveL"
@@ -323,6 +323,77 @@ def test_subtree_ports(tmp_path):
     ], S)
     assert agrees(spec, 12) is None
 
+
+
+def model_run(spec: BehaviourSpec, ticks: int = 20) -> tuple[list[R.Tick], str | None]:
+    """The compiled model's one execution of a tree without choices: its ticks and the root's final status."""
+    lts = model_lts(compile_behaviour(spec))
+    s, out = lts.start, []
+    for _ in range(ticks):
+        (((obs, final), t),) = lts.next(s)
+        out.append(obs)
+        if final is not None:
+            return out, final
+        s = t
+    return out, None
+
+
+GO = '<BehaviorTree ID="Go"><Sequence><MoveL target="{goal}"/><Script code="goal := \'c\'"/></Sequence></BehaviorTree>\n'
+
+
+def test_a_literal_port_is_set_once_when_the_tree_is_created(tmp_path):
+    # xml_parsing.cpp XMLParser::PImpl::recursivelyCreateSubtree: goal="a" is new_bb->set("goal", "a") when the
+    # tree is created; subtree_node.cpp SubTreeNode::tick writes no port. Cycle 1 of the Repeat: MoveL to a
+    # (3 poses), then the Script overwrites the subtree's goal with 'c'. Tick 4: MoveL SUCCESS, Script SUCCESS,
+    # Sequence and SubTree SUCCESS; the SubTree was RUNNING before this tick, so Repeat (repeat_node.cpp) loops
+    # on in the same tick without the wake-up: the SubTree starts again, its goal is still 'c' (nothing sets it
+    # back to 'a'), and MoveL starts from a to c: |a -> c| = 0.361 -> 4 poses; cycle 2 ends at c.
+    # (Were the literal set again at each start, tick 4 would be MoveL S at a, Script S, MoveL S, Script S.)
+    spec = spec_of(tmp_path, '<Repeat num_cycles="2"><SubTree ID="Go" goal="a"/></Repeat>', extra=GO)
+    p = "MainTree/Repeat/Go/Sequence"
+    mv, sc = f"{p}/MoveL", f"{p}/Script"
+    a, c = TARGETS["a"], TARGETS["c"]
+    want = [
+        ([(mv, RUN)], (0.1, 0, 0)),
+        ([(mv, RUN)], (0.2, 0, 0)),
+        ([(mv, RUN)], a),
+        ([(mv, S), (sc, S), (mv, RUN)], third(a, c, 1, 4)),
+        ([(mv, RUN)], third(a, c, 2, 4)),
+        ([(mv, RUN)], third(a, c, 3, 4)),
+        ([(mv, RUN)], c),
+        ([(mv, S), (sc, S)], c),
+    ]
+    check(run(spec, []), want, S)
+    check(model_run(spec), want, S)
+    assert agrees(spec, 12) is None
+
+
+def test_a_literal_port_stays_the_subtrees_own_entry_under_autoremap(tmp_path):
+    # recursivelyCreateSubtree sets a literal with autoremapping switched off (enableAutoRemapping(false)), so
+    # Blackboard::createEntryImpl creates goal in the subtree's own storage; Blackboard::getEntry looks there
+    # before any remapping, so inside Go goal is 'a' and the parent's goal stays 'c'. Go's MoveL goes to a
+    # (3 poses); the parent's MoveL then reads its own goal 'c': a -> c, 4 poses.
+    spec = spec_of(tmp_path, """<Sequence>
+  <Script code="goal := 'c'"/>
+  <SubTree ID="Go" _autoremap="true" goal="a"/>
+  <MoveL target="{goal}"/>
+</Sequence>""", extra='<BehaviorTree ID="Go"><MoveL target="{goal}"/></BehaviorTree>\n')
+    p = "MainTree/Sequence"
+    m1, m2 = f"{p}/Go/MoveL", f"{p}/MoveL"
+    a, c = TARGETS["a"], TARGETS["c"]
+    want = [
+        ([(f"{p}/Script", S), (m1, RUN)], (0.1, 0, 0)),
+        ([(m1, RUN)], (0.2, 0, 0)),
+        ([(m1, RUN)], a),
+        ([(m1, S), (m2, RUN)], third(a, c, 1, 4)),
+        ([(m2, RUN)], third(a, c, 2, 4)),
+        ([(m2, RUN)], third(a, c, 3, 4)),
+        ([(m2, RUN)], c),
+        ([(m2, S)], c),
+    ]
+    check(run(spec, []), want, S)
+    check(model_run(spec), want, S)
+    assert agrees(spec, 12) is None
 
 def test_run_once_remembers_and_on_halted_runs(tmp_path):
     # RunOnce then_skip=false under Repeat 3: IsClear S once (tick 1); the next cycles return the remembered

@@ -123,6 +123,18 @@ def test_literal_ports_as_btcpp_stores_them(tmp_path):
                                                              "S.e": "pick"}
 
 
+
+def test_a_literal_port_under_autoremap_is_the_subtrees_own_entry(tmp_path):
+    # xml_parsing.cpp recursivelyCreateSubtree sets a literal with autoremapping off, so the entry is created in
+    # the subtree's storage, which Blackboard::getEntry searches first: goal is S's own, x the parent's
+    f = write(tmp_path, '<BehaviorTree ID="M"><SubTree ID="S" _autoremap="true" goal="a"/></BehaviorTree>\n'
+                        '<BehaviorTree ID="S"><Sequence><MoveL target="{goal}"/><MoveL target="{x}"/>'
+                        '<Script code="goal := x"/></Sequence></BehaviorTree>')
+    s = load_tree(f)
+    assert s.attrs["_init"] == "S.goal := 'a'"
+    seq = s.children[0]
+    assert [c.attrs for c in seq.children] == [{"target": "{S.goal}"}, {"target": "{x}"}, {"code": "S.goal := x"}]
+
 def test_two_subtrees_with_one_name_get_distinct_entries(tmp_path):
     f = tmp_path / "dup.xml"
     f.write_text('<root BTCPP_format="4" main_tree_to_execute="M">\n'

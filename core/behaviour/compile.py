@@ -93,7 +93,7 @@ class _Lts:
 def _explore(cc: Ticker, spec: BehaviourSpec, max_states: int) -> _Lts:
     """Depth first over the states reachable from the start by ticks of the root."""
     n_nodes = len(cc.nodes)
-    start = TickState([IDLE] * n_nodes, [None] * n_nodes, {}, cc.target_pos[spec.start])
+    start = TickState([IDLE] * n_nodes, [None] * n_nodes, cc.initial_bb(), cc.target_pos[spec.start])
 
     def key_of(c: TickState, status: str) -> tuple:
         if status in (SUCCESS, FAILURE, SKIPPED):   # the execution ends: only the pose and status remain

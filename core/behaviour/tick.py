@@ -245,6 +245,16 @@ class Ticker:
             raise self.fail(i, f"{port}={raw!r}: blackboard entry {name!r} is read before it is set")
         return c.bb[name]
 
+    def initial_bb(self) -> dict[str, Value]:
+        """The blackboard before the first tick: every SubTree's literal ports (its ``_init``), in tree order.
+        ``XMLParser::PImpl::recursivelyCreateSubtree`` writes them once, when the tree is created; a subtree that
+        overwrites such an entry sees its own value when it runs again."""
+        bb: dict[str, Value] = {}
+        for i in range(len(self.nodes)):
+            if "_init" in self.scripts[i]:
+                _, bb = self.scripts[i]["_init"].run(bb)
+        return bb
+
     # ---- ticking -------------------------------------------------------------------------------------------
     def execute(self, i: int, c: TickState) -> Iterator[tuple[str, TickState]]:
         """``TreeNode::executeTick``: pre-conditions, the node's own tick, post-conditions, the status kept."""
@@ -671,9 +681,8 @@ class Ticker:
             yield (FAILURE if s == FAILURE else RUNNING), c2   # SUCCESS and SKIPPED: RUNNING (BT.CPP)
 
     def t_SubTree(self, i: int, c: TickState):
+        # subtree_node.cpp: a pass-through; its literal ports are in the initial blackboard (initial_bb)
         if c.st[i] == IDLE:
-            if "_init" in self.scripts[i]:
-                self.run(i, "_init", c)
             c.st[i] = RUNNING
         yield from self._child(i, c)
 

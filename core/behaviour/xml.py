@@ -12,6 +12,10 @@ What BehaviorTree.CPP's ``src/xml_parsing.cpp`` does, and voxcegar follows:
   ``g``; ``_autoremap="true"`` makes every name not starting with ``_`` the parent's same name; a literal port
   ``goal="pick_above"`` sets the subtree's own entry (an int if it reads as one, else a string; ``true`` /
   ``false`` are bools here, the typed subset's reading of them); ``@x`` is the root blackboard's ``x``.
+  ``XMLParser::PImpl::recursivelyCreateSubtree`` writes a literal port into the new blackboard once, when the
+  tree is created (``new_bb->set``, with autoremapping switched off around it), never when the SubTree starts;
+  the entry is then in the subtree's own storage, which ``Blackboard::getEntry`` searches before any remapping,
+  so under ``_autoremap`` too the name stays the subtree's own.
 
 voxcegar differs where it must: a missing or other ``BTCPP_format`` is an error (BehaviorTree.CPP only warns,
 and a v3 file would be misread), and so is every construct outside the supported subset.
@@ -20,7 +24,8 @@ Expansion: every SubTree is replaced in place by a ``SubTree`` pass-through node
 subtree's root, and every blackboard name becomes global: the subtree's private entries are prefixed with its
 name (``Pick.goal``, nested ``Task.Pick.goal``; made unique when two SubTrees share a name), remapped ones
 become the parent's global name. Literal ports become the SubTree node's ``attrs["_init"]``, a script such as
-``Pick.goal := 'pick_above'`` run when the SubTree node is ticked while IDLE.
+``Pick.goal := 'pick_above'``: it is run once, into the initial blackboard, before the first tick (as the tree is
+created), not when the SubTree starts.
 """
 
 from __future__ import annotations
@@ -325,8 +330,9 @@ class _Expander:
                 raise self.fail(el, f"port {p!r} is not a blackboard name")
             if v == "{=}" or _is_pointer(v):
                 remap[p] = self.pointer(el, p, v, scope)[1:-1]
-            else:
+            else:   # the subtree's own entry, also under _autoremap (getEntry looks in its storage first)
                 literals[p] = v
+                remap[p] = f"{prefix}.{p}"
         inner = _Scope(scope, prefix, remap, autoremap)
         attrs = {"ID": tid}
         for a in CONDITION_ATTRS:
