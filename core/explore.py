@@ -25,8 +25,8 @@ BITMAP_STATES = 1 << 28
 # transitions (states x next-inputs x next-option combinations) up to this many are computed for every state
 # at once and searched in C (scipy), instead of layer by layer: a long motion has one layer per pose
 WHOLE_GRAPH_TRANSITIONS = 1 << 23
-# ... and from this many on: below it the layered search is quicker than importing scipy (0.25 s)
-WHOLE_GRAPH_MIN = 1 << 14
+# ... searched in Python below this many (importing scipy costs 0.25 s)
+WHOLE_GRAPH_SCIPY = 1 << 14
 
 
 def domain_values(t: Any) -> np.ndarray:
@@ -177,6 +177,28 @@ def successors_ordered(model: Model, space: StateSpace, keys: np.ndarray, grid: 
     return np.concatenate(succ), np.concatenate(par), np.concatenate(inp), np.concatenate(com), esc
 
 
+def _bfs_depths(n: int, par: np.ndarray, succ: np.ndarray, init: np.ndarray) -> np.ndarray:
+    """(n,) float: the least number of transitions (par[i] -> succ[i]) from ``init`` to each state, inf where
+    none leads (what scipy's unweighted dijkstra gives, for small graphs without importing it)."""
+    order = np.argsort(par, kind="stable")
+    start = np.searchsorted(par[order], np.arange(n + 1))
+    out = succ[order].tolist()
+    dist = np.full(n, np.inf)
+    dist[init] = 0
+    frontier = sorted(set(init.tolist()))
+    d = 0
+    while frontier:
+        d += 1
+        nxt = []
+        for u in frontier:
+            for v in out[start[u]:start[u + 1]]:
+                if dist[v] == np.inf:
+                    dist[v] = d
+                    nxt.append(v)
+        frontier = nxt
+    return dist
+
+
 class Exploration:
     """Breadth-first layers of the reachable states, extended on demand.
 
@@ -202,22 +224,24 @@ class Exploration:
         self._whole = False
         self._sizes: np.ndarray | None = None
         combos = int(np.prod([len(model.next[v]) for v in space.names])) if space.names else 1
-        if WHOLE_GRAPH_MIN <= space.total * grid.size * combos <= WHOLE_GRAPH_TRANSITIONS:
+        if space.total * grid.size * combos <= WHOLE_GRAPH_TRANSITIONS:
             self._whole_graph()
 
     def _whole_graph(self) -> None:
         """Every layer at once: the transitions of every state (reachable or not) in one vectorised pass, then
         a breadth-first search in C. The parent of a state is the one the layered search would pick: the first
         transition into it from the layer before, in successor order (option combination, parent key, input)."""
-        from scipy.sparse import csr_matrix
-        from scipy.sparse.csgraph import dijkstra
-
         n = int(self.space.total)
         keys = np.arange(n, dtype=np.int64)
         succ, par, inp, combo, escapes = successors_ordered(self.model, self.space, keys, self.grid)
-        g = csr_matrix((np.ones(len(succ)), (par, succ)), shape=(n, n))
         init = self.layers[0]
-        dist = dijkstra(g, unweighted=True, indices=init, min_only=True)
+        if len(succ) < WHOLE_GRAPH_SCIPY:
+            dist = _bfs_depths(n, par, succ, init)
+        else:
+            from scipy.sparse import csr_matrix
+            from scipy.sparse.csgraph import dijkstra
+            g = csr_matrix((np.ones(len(succ)), (par, succ)), shape=(n, n))
+            dist = dijkstra(g, unweighted=True, indices=init, min_only=True)
         reached = np.isfinite(dist)
         for from_keys, var in escapes:
             if reached[from_keys].any() and not self.drop_escapes:

@@ -163,9 +163,10 @@ def or_pool(occ: np.ndarray, factor: int) -> np.ndarray:
         slab = occ[i:i + rows]
         f = factor
         while f > 1:
-            slab = slab[0::2] | slab[1::2]
+            # z first: two neighbouring bytes are one uint16, nonzero iff either is (one pass, no strided reads)
+            slab = np.ascontiguousarray(slab).view(np.uint16) != 0
             slab = slab[:, 0::2] | slab[:, 1::2]
-            slab = slab[:, :, 0::2] | slab[:, :, 1::2]
+            slab = slab[0::2] | slab[1::2]
             f //= 2
         out[i // factor:i // factor + len(slab)] = slab
     return out

@@ -59,10 +59,11 @@ def test_explicit_whole_graph_and_layered_search_give_the_same_trace(monkeypatch
         return
     model = build().validate()
     out = []
-    for lo, hi in ((0, 1 << 23), (1 << 40, 1 << 40)):   # whole graph always, never
-        monkeypatch.setattr(explore, "WHOLE_GRAPH_MIN", lo)
-        monkeypatch.setattr(explore, "WHOLE_GRAPH_TRANSITIONS", hi)
+    # whole graph searched by scipy, whole graph in Python, layer by layer
+    for scipy_from, whole_to in ((0, 1 << 23), (1 << 40, 1 << 23), (0, -1)):
+        monkeypatch.setattr(explore, "WHOLE_GRAPH_SCIPY", scipy_from)
+        monkeypatch.setattr(explore, "WHOLE_GRAPH_TRANSITIONS", whole_to)
         out.append(ExplicitBackend().check(model, timeout=60))
-    assert out[0].verdict is out[1].verdict is verdict
+    assert all(r.verdict is verdict for r in out)
     if verdict is Verdict.UNSAFE:
-        assert out[0].trace.steps == out[1].trace.steps and out[0].trace.length == length
+        assert out[0].trace.steps == out[1].trace.steps == out[2].trace.steps and out[0].trace.length == length
