@@ -12,7 +12,9 @@ explicit direct (--base = --max) and workflow (--base 4) at every size, the othe
 counterexample's poses, contact and voxel). The peer row: python-fcl checking the same sampled poses against
 the SOLID voxels within reach of them (z-runs of voxels as boxes in a DynamicAABBTree), and within reach plus
 0.1 m (a scene as the HTML report draws it), build and check timed apart; `ratio` is voxcegar's explicit
-workflow wall time over FCL's build + check. Writes bench/results/scale.csv (the FCL rows too, mode "fcl").
+workflow wall time over FCL's build + check, `proof_ratio` its refinement loop (the proof: abstraction, checks,
+refinements, contact; without Python's start, imports and reading the grid) over FCL's build + check. Writes
+bench/results/scale.csv (the FCL rows too, mode "fcl").
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ PLATES = {"collision": 0.790, "near_miss": 0.8265}
 COLS = ["scenario", "max", "mode", "backend", "encoding", "base", "verdict", "length", "contact_pose", "checks",
         "refinements", "poses", "loop_s", "total_s", "wall_s", "peak_mb", "load", "agree", "note"]
 FCL_COLS = ["scenario", "max", "fcl_margin", "poses", "near_voxels", "boxes", "load_s", "build_s", "check_s", "hit_poses",
-            "first_hit", "peak_mb", "voxcegar_s", "ratio"]
+            "first_hit", "peak_mb", "voxcegar_s", "ratio", "proof_s", "proof_ratio"]
 
 
 def make_cell(scenario: str, n: int, cache: Path) -> Path:
@@ -213,6 +215,11 @@ def main() -> None:
                     if wf and wf["verdict"] in ("safe", "unsafe") and "build_s" in f:
                         f["voxcegar_s"] = wf["wall_s"]
                         f["ratio"] = round(float(wf["wall_s"]) / (f["build_s"] + f["check_s"]), 1)
+                        # the proof alone: the refinement loop (abstraction, checks, refinements, contact), without
+                        # Python's start, the plugins' imports and reading the grid, which FCL's build does not time
+                        f["proof_s"] = wf.get("loop_s", "")
+                        if f["proof_s"] != "":
+                            f["proof_ratio"] = round(float(f["proof_s"]) / (f["build_s"] + f["check_s"]), 1)
                     fcl_rows.append(f)
                     w.writerow(f)
                     fh.flush()
@@ -222,7 +229,8 @@ def main() -> None:
                 COLS))
     if fcl_rows:
         print(table(fcl_rows, "python-fcl peer: the same sampled poses, SOLID voxels within reach (no proof, "
-                    "unsound between poses); ratio = voxcegar workflow wall / (build + check)", FCL_COLS))
+                    "unsound between poses); ratio = voxcegar workflow wall / (build + check); proof_ratio = the "
+                    "workflow's loop / (build + check)", FCL_COLS))
 
 
 if __name__ == "__main__":
