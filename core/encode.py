@@ -151,6 +151,10 @@ class TouchedEncoding(Encoding):
         """(first (P,), count (P,), voxel (E, 3), sphere (E,)) of the per-pose lists (:class:`TouchedRows`)."""
         return self._rows.rows(stencil, abstraction)
 
+    def leaves_listed(self) -> int:
+        """Distinct (leaf resolution, voxel) entries of the last lists (what ``leaves_listed`` reports)."""
+        return self._rows.leaves_listed()
+
 
 @hookimpl
 def register_encodings(register):
@@ -272,7 +276,17 @@ def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, 
         meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
               "sphere_input": "sph" if S > 1 else None, "max_res": M, "encoding": encoding.name,
               "layout": "rows", "entries": int(len(vox)),
-              "leaves_listed": int(len(np.unique(view.abstraction.leaf_res_of(vox) * (M ** 3) + (vox[:, 0] * M + vox[:, 1]) * M
-                                                 + vox[:, 2]))) if len(vox) else 0},
+              "leaves_listed": _leaves_listed(encoding, view.abstraction, vox)},
     )
     return model.validate()
+
+
+def _leaves_listed(encoding: Encoding, abstraction: Abstraction, vox: np.ndarray) -> int:
+    """Distinct (leaf resolution, voxel) pairs among the entries: from the encoding when it knows each entry's
+    leaf (no lookup of the leaf per entry), else by looking each voxel's leaf up."""
+    known = getattr(encoding, "leaves_listed", None)
+    if known is not None:
+        return int(known())
+    M = abstraction.max_res
+    return int(len(np.unique(abstraction.leaf_res_of(vox) * (M ** 3) + (vox[:, 0] * M + vox[:, 1]) * M
+                             + vox[:, 2]))) if len(vox) else 0

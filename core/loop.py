@@ -359,7 +359,8 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
                                   "spheres": body.n_spheres})
                 out.cover_refinements += split
                 continue
-        moved = _refine_motion(problem, body, graph, stencil, envelope, cex, it, motion_tolerance, rows, a)
+        moved = _refine_motion(problem, body, graph, stencil, envelope, cex, it, motion_tolerance, rows, a,
+                               encoding)
         if isinstance(moved, NearMiss):
             if cex.pose in unresolved:
                 return _finish(out, t0, reason=moved.reason)
@@ -483,7 +484,7 @@ def _rebuild(problem: Problem, body: Body, graph: PoseGraph, old: Stencil, unres
 
 def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Stencil, envelope: np.ndarray,
                    cex: Counterexample, it: Iteration, tolerance: float, rows: bool,
-                   abstraction: Abstraction) -> np.ndarray | NearMiss:
+                   abstraction: Abstraction, encoding: Encoding | None = None) -> np.ndarray | NearMiss:
     """Behavioural refinement after a SOLID Max voxel was hit without an exact contact; returns the
     new envelope, or the near miss it cannot settle.
 
@@ -506,7 +507,9 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
     h = body.inflation(cfg, graph.edges(), graph.n_poses)
     # the steps at poses whose spheres touch a SOLID voxel (exactly: a step between two poses that touch none
     # holds no contact, the inflation covers it)
-    hit_poses = poses_touching_solid(stencil, abstraction)
+    touched = getattr(encoding, "rows", None) if rows else None  # the per-row lists, already up to date
+    lists = touched(stencil, abstraction) if touched is not None else None
+    hit_poses = poses_touching_solid(stencil, abstraction, lists=lists)  # only the listed rows can touch
     parts: dict[tuple[int, int], int | list[float]] = {}
     focus_gap, focus_voxel = np.inf, cex.probe_voxel
     contact_tol = FLOAT_TOL * (1.0 + max(stencil.radii) + stencil.clearance)

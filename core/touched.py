@@ -188,6 +188,10 @@ class TouchedRows:
         self._stencil: Any = None
         self._abstraction: Any = None
         self._serial = -1
+        self._out: Any = None   # ((stencil serial, its edits, the abstraction's log), the lists) of the last call
+        # the pairs (row sphere, row pose, leaf corner, leaf side), one entry each
+        self._sph = self._pose = self._size = np.zeros(0, dtype=np.int64)
+        self._lo = np.zeros((0, 3), dtype=np.int64)
 
     def rows(self, stencil: Stencil, abstraction: Abstraction
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -204,13 +208,44 @@ class TouchedRows:
             self._follow_spheres(stencil, abstraction)
         else:
             self._fresh(stencil, abstraction)
-        return _assemble(stencil, self._sph, self._pose, self._lo, self._size)
+        state = (stencil.serial, len(stencil.edits), len(abstraction.log))
+        if self._out is None or self._out[0] != state:  # else nothing changed since the last call
+            self._out = (state, self._assemble(stencil))
+        return self._out[1]
+
+    def leaves_listed(self) -> int:
+        """How many distinct (leaf resolution, entry voxel) pairs the last lists hold (the model's statistic)."""
+        if self._out is None:
+            return 0
+        vox, m = self._out[1][2], self._max_res
+        if not len(vox):
+            return 0
+        res = m // self._size
+        return int(len(np.unique(res * m ** 3 + (vox[:, 0] * m + vox[:, 1]) * m + vox[:, 2])))
+
+    def _assemble(self, stencil: Stencil) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs as per-pose lists in a canonical order (pose, sphere, coarsest leaf first, corner), so an
+        updated list is the same as a fresh one. The pairs are kept in that order: the next sort mostly
+        merges the few pairs added since."""
+        order = _canonical_order(self._pose, self._sph, self._size, self._lo, stencil)
+        self._sph, self._pose, self._lo, self._size = self._sph[order], self._pose[order], self._lo[order], \
+            self._size[order]
+        sph, pose, lo, size = self._sph, self._pose, self._lo, self._size
+        P = stencil.n_poses
+        count = np.bincount(pose, minlength=P).astype(np.int64)
+        first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+        # the leaf's voxel nearest the centre holds the leaf's point nearest it, so the sphere touches that voxel
+        c = stencil.centre[sph, pose]
+        near = np.clip(c, lo, lo + size[:, None])
+        vox = np.clip(np.floor(near).astype(np.int64), lo, lo + size[:, None] - 1)
+        return first, count, vox, sph.astype(np.int64)
 
     # ------------------------------------------------------------ from scratch
 
     def _fresh(self, stencil: Stencil, abstraction: Abstraction) -> None:
         self._stencil, self._abstraction = weakref.ref(stencil), weakref.ref(abstraction)
         self._serial, self._edits, self._log = stencil.serial, len(stencil.edits), len(abstraction.log)
+        self._max_res, self._out = abstraction.max_res, None
         c, lim = _rows_of(stencil)
         self._box = _reach_box(c, lim)
         self._leaf_lo, self._leaf_size = solid_leaves_in(abstraction, *self._box)
@@ -329,20 +364,17 @@ def _rows_of(stencil: Stencil) -> tuple[np.ndarray, np.ndarray]:
     return stencil.centre.reshape(-1, 3), exact_limit(stencil.rho.reshape(-1))
 
 
-def _assemble(stencil: Stencil, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray,
-              size: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The pairs as per-pose lists in a canonical order (pose, sphere, coarsest leaf first, corner), so an
-    updated list is the same as a fresh one."""
-    P = stencil.n_poses
-    order = np.lexsort((lo[:, 2], lo[:, 1], lo[:, 0], -size, sph, pose))
-    sph, pose, lo, size = sph[order], pose[order], lo[order], size[order]
-    count = np.bincount(pose, minlength=P).astype(np.int64)
-    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
-    # the leaf's voxel nearest the centre holds the leaf's point nearest it, so the sphere touches that voxel
-    c = stencil.centre[sph, pose]
-    near = np.clip(c, lo, lo + size[:, None])
-    vox = np.clip(np.floor(near).astype(np.int64), lo, lo + size[:, None] - 1)
-    return first, count, vox, sph.astype(np.int64)
+def _canonical_order(pose: np.ndarray, sph: np.ndarray, size: np.ndarray, lo: np.ndarray,
+                     stencil: Stencil) -> np.ndarray:
+    """The order by (pose, sphere, coarsest leaf first, corner x, y, z): one int64 key when it fits (a stable sort
+    of it, fast on pairs that are mostly in order already), else a lexsort."""
+    P, S, m = stencil.n_poses, stencil.n_spheres, stencil.max_res
+    levels = m.bit_length() + 1
+    if P * S * levels * m ** 3 >= 2 ** 62:
+        return np.lexsort((lo[:, 2], lo[:, 1], lo[:, 0], -size, sph, pose))
+    level = np.log2(m // size).astype(np.int64)  # 0 for a leaf of side m (the coarsest), exact for powers of 2
+    key = (((pose * S + sph) * levels + level) * m + lo[:, 0]) * m * m + lo[:, 1] * m + lo[:, 2]
+    return np.argsort(key, kind="stable")
 
 
 def touched_rows(stencil: Stencil, abstraction: Abstraction
@@ -351,11 +383,25 @@ def touched_rows(stencil: Stencil, abstraction: Abstraction
     return TouchedRows().rows(stencil, abstraction)
 
 
-def poses_touching_solid(stencil: Stencil, abstraction: Abstraction, poses: np.ndarray | None = None) -> np.ndarray:
+def poses_touching_solid(stencil: Stencil, abstraction: Abstraction, poses: np.ndarray | None = None,
+                         lists: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
     """The sorted poses among ``poses`` (default all) with a sphere that touches a SOLID Max voxel (exact test
-    with the stencil's inflated radii; absent spheres touch nothing)."""
-    p = np.arange(stencil.n_poses) if poses is None else np.unique(np.asarray(poses, dtype=np.int64))
-    pose, c, lim = _pose_rows(stencil, p)
+    with the stencil's inflated radii; absent spheres touch nothing).
+
+    ``lists``: the touched lists (first, count, voxel, sphere) of this stencil and abstraction; then only their
+    rows are tested (a row that touches a SOLID Max voxel touches the SOLID leaf holding it, so it is listed)."""
+    if lists is None:
+        p = np.arange(stencil.n_poses) if poses is None else np.unique(np.asarray(poses, dtype=np.int64))
+        pose, c, lim = _pose_rows(stencil, p)
+    else:
+        _, count, _, sph = lists
+        pose = np.repeat(np.arange(len(count)), count)
+        row = np.unique(pose * stencil.n_spheres + sph)  # each listed row once
+        sph, pose = row % stencil.n_spheres, row // stencil.n_spheres
+        if poses is not None:
+            keep = np.isin(pose, np.asarray(poses, dtype=np.int64))
+            sph, pose = sph[keep], pose[keep]
+        c, lim = stencil.centre[sph, pose], exact_limit(stencil.rho[sph, pose])
     return np.unique(pose[rows_touching_solid(c, lim, abstraction)])
 
 
