@@ -62,7 +62,16 @@ def boxes_within(p: np.ndarray, radius: np.ndarray, lo: np.ndarray, size: float,
     return ia, ib
 
 
-def nearest_boxes(p: np.ndarray, lo: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+def nearest_bounds(p: np.ndarray, lo: np.ndarray, size: float, tree: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Cheap bounds on each point's least distance to the cubes (what :func:`nearest_boxes` gives): (lower (k,),
+    upper (k,)) metres, the nearest centre's distance less half the diagonal (and a margin above the rounding),
+    and the distance to that centre's cube. ``tree``: a cKDTree of the cube centres."""
+    dc, j = tree.query(np.asarray(p, dtype=float).reshape(-1, 3))
+    upper = point_box_distance(p, lo[j], lo[j] + size)
+    return np.maximum(0.0, dc - 0.5 * np.sqrt(3.0) * size - 1e-9 * (1.0 + dc)), upper
+
+
+def nearest_boxes(p: np.ndarray, lo: np.ndarray, size: float, tree: Any = None) -> tuple[np.ndarray, np.ndarray]:
     """Each point's least distance to the closed cubes [lo, lo + size], and the first cube (lowest index) at it:
     what an argmin over the dense (k, n) distances gives, from a k-d tree of the cube centres.
 
@@ -71,7 +80,8 @@ def nearest_boxes(p: np.ndarray, lo: np.ndarray, size: float) -> tuple[np.ndarra
     only :func:`boxes_within` dc are measured, by :func:`point_box_distance` as the dense way does."""
     from scipy.spatial import cKDTree
     p = np.asarray(p, dtype=float).reshape(-1, 3)
-    tree = cKDTree(lo + 0.5 * size)
+    if tree is None:
+        tree = cKDTree(lo + 0.5 * size)
     dc, _ = tree.query(p)
     ia, ib = boxes_within(p, dc, lo, size, tree)
     d = point_box_distance(p[ia], lo[ib], lo[ib] + size)

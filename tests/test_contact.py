@@ -229,3 +229,29 @@ def test_tree_searches_give_the_dense_minimum_number_for_number(seed):
     ok = d[attained, np.arange(len(lo))] <= (r + 0.01)[attained]                # the best point is within reach
     np.testing.assert_array_equal(per_box[ok], v.min(axis=0)[ok])
     assert np.all(per_box >= v.min(axis=0))
+
+
+def test_arm_step_margin_is_the_least_over_every_sphere_and_solid_voxel():
+    """ArmBody.step_margin (bounds first, then only the spheres that can be least) equals the brute force over
+    every cover sphere, both ends of the step and every SOLID voxel of the grid, on steps near the cell."""
+    from pathlib import Path
+    from conftest import need
+    from voxcegar.core.contact import point_box_distance
+    from voxcegar.core.loop import load_problem
+    need("yourdfpy")
+    need("trimesh")
+    pr = load_problem(Path(__file__).resolve().parents[1] / "examples" / "ur5_cell" / "collision.toml", 32)
+    body, g, cfg = pr.body, pr.grid, pr.graph.configs
+    solid = g.translate + np.argwhere(g.occupancy) * g.voxel_size
+    edges = pr.graph.edges()
+    margins = []
+    for a, b in edges[:: max(1, len(edges) // 40)]:
+        got, voxel = body.step_margin(cfg[a], cfg[b], 0.0, g.occupancy, g.translate, g.voxel_size)
+        half = 0.5 * body.step_bounds(cfg[a][None], cfg[b][None])[:, 0]
+        ends = [point_box_distance(body.centres(c[None])[:, 0, None, :], solid[None], solid[None] + g.voxel_size)
+                for c in (cfg[a], cfg[b])]
+        want = (np.minimum(ends[0].min(axis=1), ends[1].min(axis=1)) - body.radii - half).min()
+        if want < g.voxel_size:  # the step's windows hold the nearest voxel (farther, a window's own is least)
+            assert got == want
+            margins.append(got)
+    assert len(margins) > 5 and min(margins) < 0.005

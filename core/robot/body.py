@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from ..body import Body
-from ..contact import Contact, contact_reach, least_within, nearest_boxes, point_box_distance, solid_voxels_near
+from ..contact import (Contact, contact_reach, least_within, nearest_bounds, nearest_boxes, point_box_distance,
+                       solid_voxels_near)
 from .cells import cell_sphere, initial_cells, split
 from .kinematics import link_transforms, motion_coefficients
 from .shapes import shape_box_witness
@@ -272,14 +273,39 @@ class ArmBody(Body):
     def step_margin(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
                     translate: np.ndarray, voxel_size: float, segment: str | None = None) -> tuple[float, tuple[int, int, int]]:
         # a lower bound for the cover: every configuration of the step is within half the bound of an end
+        from scipy.spatial import cKDTree
         half = 0.5 * self.step_bounds(ca, cb)[:, 0]
         far = half + clearance + voxel_size
-        parts = self.parts_on(segment)
-        ends = [self._sphere_gaps(self.centres(c)[:, 0, :], far, occupancy, translate, voxel_size, parts)
-                for c in (ca, cb)]
-        gaps = np.minimum(ends[0][0], ends[1][0]) - half - clearance
+        S = self.n_spheres
+        wins, lower, upper = [], np.full((2, S), np.inf), np.full((2, S), np.inf)
+        for e, c in enumerate((ca, cb)):  # per end and part the voxel window of _sphere_gaps, and cheap bounds
+            cen = self.centres(c)[:, 0, :]
+            for i in self.parts_on(segment):
+                sel = np.flatnonzero(self.sphere_part == i)
+                if not len(sel):
+                    continue
+                pad = (self.radii[sel] + far[sel])[:, None]
+                vox = solid_voxels_near(occupancy, translate, voxel_size, (cen[sel] - pad).min(axis=0),
+                                        (cen[sel] + pad).max(axis=0))
+                if len(vox):
+                    lo = translate + vox * voxel_size
+                    tree = cKDTree(lo + 0.5 * voxel_size)
+                    lower[e, sel], upper[e, sel] = nearest_bounds(cen[sel], lo, voxel_size, tree)
+                    wins.append((e, sel, cen[sel], vox, lo, tree))
+        # only the least margin counts: spheres whose lower bound is above some sphere's true value are not it
+        r = self.radii
+        best = float((upper.min(axis=0) - r - half - clearance).min())
+        cand = lower.min(axis=0) - r - half - clearance <= best + 1e-9 * (1.0 + abs(best))
+        gap_e, which_e = np.full((2, S), np.inf), np.zeros((2, S, 3), dtype=np.int64)
+        for e, sel, cen, vox, lo, tree in wins:  # those exactly, as _sphere_gaps measures them
+            m = cand[sel]
+            if m.any():
+                d, k = nearest_boxes(cen[m], lo, voxel_size, tree)
+                gap_e[e, sel[m]] = d - r[sel[m]]
+                which_e[e, sel[m]] = vox[k]
+        gaps = np.minimum(gap_e[0], gap_e[1]) - half - clearance
         s = int(np.argmin(gaps))
-        v = ends[0][1][s] if ends[0][0][s] <= ends[1][0][s] else ends[1][1][s]
+        v = which_e[0][s] if gap_e[0][s] <= gap_e[1][s] else which_e[1][s]
         return float(gaps[s]), (int(v[0]), int(v[1]), int(v[2]))
 
     def _part_gaps(self, centres: np.ndarray, horizon: np.ndarray, clearance: float, occ: np.ndarray,
