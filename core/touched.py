@@ -36,11 +36,20 @@ def solid_leaves_in(abstraction: Abstraction, lo: np.ndarray, hi: np.ndarray) ->
     for r in a.levels:
         s = m // r
         i0, i1 = lo // s, -(-hi // s)  # the level's cells meeting the box
-        sl = tuple(slice(int(x), int(y)) for x, y in zip(i0, i1, strict=True))
-        mask = a.pyramid[r][sl].copy()
+        parent = None
         if r != a.base_res:  # a leaf at r has a split parent ...
+            q0, q1 = i0 // 2, -(-i1 // 2)
+            split = np.argwhere(a.refined[r // 2][_box(q0, q1)])
+            if not len(split):   # no leaf at r here: skip the level's (large, at fine levels) bitmap
+                continue
+            # read only the split parents' bounding box of the level
+            i0 = np.maximum(i0, 2 * (q0 + split.min(axis=0)))
+            i1 = np.minimum(i1, 2 * (q0 + split.max(axis=0) + 1))
             p0, p1 = i0 // 2, -(-i1 // 2)
-            parent = a.refined[r // 2][tuple(slice(int(x), int(y)) for x, y in zip(p0, p1, strict=True))]
+            parent = a.refined[r // 2][_box(p0, p1)]
+        sl = _box(i0, i1)
+        mask = a.pyramid[r][sl].copy()
+        if parent is not None:
             up = parent.repeat(2, 0).repeat(2, 1).repeat(2, 2)
             off = i0 - 2 * p0
             mask &= up[off[0]:off[0] + mask.shape[0], off[1]:off[1] + mask.shape[1], off[2]:off[2] + mask.shape[2]]
@@ -53,6 +62,10 @@ def solid_leaves_in(abstraction: Abstraction, lo: np.ndarray, hi: np.ndarray) ->
     if not los:
         return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
     return np.concatenate(los).astype(np.int64), np.concatenate(sizes)
+
+
+def _box(lo: np.ndarray, hi: np.ndarray) -> tuple[slice, slice, slice]:
+    return tuple(slice(int(x), int(y)) for x, y in zip(lo, hi, strict=True))  # type: ignore[return-value]
 
 
 def touching_pairs(centre: np.ndarray, lim: np.ndarray, leaf_lo: np.ndarray,

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from voxcegar.core.abstraction import Abstraction
+from voxcegar.core.abstraction import Abstraction, Leaf
 from voxcegar.core.geometry import exact_limit
 from voxcegar.core.loop import load_problem
 from voxcegar.core.touched import TouchedRows, touched_rows
@@ -177,3 +177,33 @@ def test_lists_follow_cover_refinements_entry_for_entry():
     for g, w in zip(kept.rows(stencil, a), touched_rows(stencil, a), strict=True):
         np.testing.assert_array_equal(g, w)
     assert as_set(a, kept.rows(stencil, a)) == brute_force(stencil, a)
+
+
+def test_solid_leaves_in_a_box_are_every_solid_leaf_meeting_it():
+    """solid_leaves_in (which reads only the split parents' part of each level) against every leaf of the
+    abstraction, for random refinements of a random 32^3 grid and random boxes."""
+    from voxcegar.core.grid import VoxelGrid
+    from voxcegar.core.touched import solid_leaves_in
+    rng = np.random.default_rng(7)
+    for trial in range(6):
+        occ = rng.random((32, 32, 32)) < 0.05
+        a = Abstraction(VoxelGrid(occ, np.zeros(3), 0.32), 4)
+        for _ in range(40 * trial):
+            solid = [(r, tuple(int(v) for v in i)) for r, idx in a.leaves_by_level() if r < 32
+                     for i in idx if a.pyramid[r][tuple(i)]]
+            if not solid:
+                break
+            a.refine(Leaf(*solid[rng.integers(len(solid))]))
+        for _ in range(30):
+            lo = rng.integers(0, 32, 3)
+            hi = lo + rng.integers(1, 33, 3)
+            got_lo, got_side = solid_leaves_in(a, lo, hi)
+            got = {(*map(int, c), int(s)) for c, s in zip(got_lo, got_side, strict=True)}
+            want = set()
+            for r, idx in a.leaves_by_level():
+                s = 32 // r
+                for i in idx:
+                    c = i * s
+                    if a.pyramid[r][tuple(i)] and np.all(c < np.minimum(hi, 32)) and np.all(c + s > lo):
+                        want.add((*map(int, c), s))
+            assert got == want
