@@ -154,6 +154,11 @@ def or_pool(occ: np.ndarray, factor: int) -> np.ndarray:
     if not is_pow2(factor):
         m = n // factor
         return np.asarray(occ.reshape(m, factor, m, factor, m, factor).any(axis=(1, 3, 5)))
+    # a permuted view of a contiguous cube (binvox's x-z-y order): pool it in memory order, which reads it
+    # straight through, and permute the (factor^3 times smaller) result back
+    order = np.argsort([-st for st in occ.strides], kind="stable")
+    if not occ.flags.c_contiguous and occ.transpose(order).flags.c_contiguous:
+        return np.ascontiguousarray(or_pool(occ.transpose(order), factor).transpose(np.argsort(order)))
     # halve one axis at a time, slab by slab along x: every temporary is a small slab, so the
     # peak stays near the output's size and no slow multi-axis reduction runs
     m = n // factor

@@ -99,3 +99,16 @@ def test_base_must_be_a_power_of_two_not_above_max():
     for bad in (3, 16, 0):
         with pytest.raises(GridError):
             Abstraction(g, bad)
+
+
+@pytest.mark.parametrize("perm", [(0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)])
+@pytest.mark.parametrize("factor", [2, 4, 8])
+def test_or_pool_of_any_view_is_the_any_over_each_block(perm, factor):
+    """or_pool of a permuted view (binvox grids are x-z-y views) or a contiguous cube: a coarse voxel is SOLID
+    iff a voxel in its block is, by numpy's reshape-and-any."""
+    from voxcegar.core.grid import or_pool
+    occ = (np.random.default_rng(factor).random((32, 32, 32)) < 0.01).transpose(perm)
+    m = 32 // factor
+    want = occ.reshape(m, factor, m, factor, m, factor).any(axis=(1, 3, 5))
+    got = or_pool(occ, factor)
+    assert got.shape == want.shape and (got == want).all()
