@@ -2,6 +2,7 @@
 
     python bench/differential.py [--scenes 500] [--seed 1] [--subset-every 7] [--timeout 20]
                                  [--max-res 4,8,16,32] [--csv bench/results/differential.csv] [--keep DIR]
+                                 [--option BACKEND:KEY=VALUE ...]
 
 Every scene runs on explicit/single at --base 2 --max M (the workflow) and --base M --max M (direct); every
 ``subset-every``-th scene also on bmc and nusmv with all-at-pose and deep (those available).  Prints the
@@ -39,6 +40,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-res", default="4,8,16,32")
     ap.add_argument("--csv", default=str(HERE / "results" / "differential.csv"))
     ap.add_argument("--keep", default=None, help="write the scenes here (default: a temporary folder)")
+    ap.add_argument("--option", action="append", default=[], metavar="BACKEND:KEY=VALUE",
+                    help="a backend option for that backend's runs, repeatable (nusmv:word_min=2)")
     a = ap.parse_args(argv)
     max_res = tuple(int(x) for x in a.max_res.split(","))
     folder = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="vxdiff_"))
@@ -49,8 +52,12 @@ def main(argv=None) -> int:
             print(f"[{i}] {r['backend']}/{r['refine']} base {r['base']} max {r['max']}: {r['kind']} "
                   f"(margin {r['margin']:.3g} m; {r['tags']}): {'; '.join(r['problems'][:2])}", flush=True)
 
+    options: dict[str, tuple[str, ...]] = {}
+    for o in a.option:
+        backend, _, kv = o.partition(":")
+        options[backend] = (*options.get(backend, ()), "-o", kv)
     rows, _ = O.campaign(a.scenes, a.seed, folder, subset_every=a.subset_every, max_res=max_res,
-                         timeout=a.timeout, progress=progress)
+                         timeout=a.timeout, progress=progress, options=options)
     s = O.summary(rows)
     print()
     print(f"differential campaign: seed {a.seed}, Max in {max_res}, timeout {a.timeout} s, "

@@ -1009,8 +1009,10 @@ def available_backends() -> set:
 
 
 def campaign(n: int, seed: int, folder: Path, *, subset_every: int = 7, max_res=(4, 8, 16, 32),
-             extra_runs=EXTRA_RUNS, timeout: float = 60.0, progress=None) -> tuple[list, list]:
-    """Generate n scenes (seeded) and run each; returns (rows, scenes). Row: one run, judged."""
+             extra_runs=EXTRA_RUNS, timeout: float = 60.0, progress=None,
+             options: dict | None = None) -> tuple[list, list]:
+    """Generate n scenes (seeded) and run each; returns (rows, scenes). Row: one run, judged. ``options``:
+    backend -> its extra CLI arguments (``("-o", "word_min=2")``)."""
     rng = np.random.default_rng(seed)
     avail = available_backends()
     rows, scenes = [], []
@@ -1027,7 +1029,7 @@ def campaign(n: int, seed: int, folder: Path, *, subset_every: int = 7, max_res=
             import time as _t
             t0 = _t.perf_counter()
             code, rep, err = run_cli(path, backend=backend, base=base, max_res=sc.max, refine=refine,
-                                     timeout=timeout)
+                                     timeout=timeout, extra=(options or {}).get(backend, ()))
             j = judge(sc, mt, truth, code, rep, err)
             j.update(scene=i, path=str(path), kind_env=sc.kind, tags=" ".join(sc.tags), max=sc.max, base=base,
                      backend=backend, refine=refine, mode=mode, seconds=round(_t.perf_counter() - t0, 3),
