@@ -272,8 +272,10 @@ class TouchedRows:
     def _follow_refinements(self, a: Abstraction) -> None:
         """Replace each leaf split since the last call by its SOLID children, in the rows that touched it.
 
-        Leaves split at one resolution are disjoint, so each resolution is one vectorised pass, coarsest first
-        (a child split in the same batch is then already in the lists)."""
+        Every leaf held was a leaf when it came in and splits only add, so the held leaves split since are the
+        ones the abstraction now marks refined (a look-up per entry, no search of the log). Leaves split at one
+        resolution are disjoint, so each resolution is one vectorised pass, coarsest first (a child split in the
+        same batch is then already in the lists)."""
         m = a.max_res
         st = self._stencil()
         new = a.log[self._log:]
@@ -281,24 +283,18 @@ class TouchedRows:
         kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
         for r in sorted({leaf.res for leaf in new}):
             s = m // r
-            split = np.array([leaf.index for leaf in new if leaf.res == r], dtype=np.int64).reshape(-1, 3)
-            keys = np.unique(_flat(split, r))
-            in_set = self._leaf_size == s
-            in_set[in_set] = np.isin(_flat(self._leaf_lo[in_set] // s, r), keys)
+            in_set = _split_now(a, r, self._leaf_lo, self._leaf_size)
             if not in_set.any():  # FREE leaves, or ones outside every row's reach: nothing touched them
                 continue
             gone = self._leaf_lo[in_set] // s                                  # (g, 3) split leaves we held
-            self._leaf_lo, self._leaf_size = self._leaf_lo[~in_set], self._leaf_size[~in_set]
             child = (gone[:, None, :] * 2 + kids[None]).reshape(-1, 3)        # their children, at 2r
             child = child[a.pyramid[2 * r][child[:, 0], child[:, 1], child[:, 2]]]
-            self._leaf_lo = np.concatenate([self._leaf_lo, child * (s // 2)])
-            self._leaf_size = np.concatenate([self._leaf_size, np.full(len(child), s // 2, dtype=np.int64)])
-            hit = self._size == s
-            hit[hit] = np.isin(_flat(self._lo[hit] // s, r), keys)
+            self._leaf_lo = np.concatenate([self._leaf_lo[~in_set], child * (s // 2)])
+            self._leaf_size = np.concatenate([self._leaf_size[~in_set], np.full(len(child), s // 2, dtype=np.int64)])
+            hit = _split_now(a, r, self._lo, self._size)
             if not hit.any():
                 continue
             sph, pose, parent = self._sph[hit], self._pose[hit], self._lo[hit] // s
-            self._drop(hit)
             # each row that touched a split leaf against that leaf's 8 children: SOLID and within reach
             sph, pose = np.repeat(sph, 8), np.repeat(pose, 8)
             cell = (parent[:, None, :] * 2 + kids[None]).reshape(-1, 3)
@@ -308,7 +304,7 @@ class TouchedRows:
             c, lim = st.centre[sph, pose], exact_limit(st.rho[sph, pose])
             gap = np.maximum(0.0, np.maximum(lo - c, c - (lo + s // 2)))
             ok = np.einsum("nk,nk->n", gap, gap) <= lim
-            self._add(sph[ok], pose[ok], lo[ok], np.full(int(ok.sum()), s // 2, dtype=np.int64))
+            self._replace(hit, sph[ok], pose[ok], lo[ok], np.full(int(ok.sum()), s // 2, dtype=np.int64))
 
     def _follow_edits(self, stencil: Stencil, a: Abstraction) -> None:
         """Test the rows of the poses the stencil added or changed since the last call again."""
@@ -360,6 +356,14 @@ class TouchedRows:
         self._sph, self._pose, self._lo, self._size = (self._sph[keep], self._pose[keep], self._lo[keep],
                                                        self._size[keep])
 
+    def _replace(self, gone: np.ndarray, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray, size: np.ndarray) -> None:
+        """_drop(gone) then _add(...), copying the pairs once."""
+        keep = ~gone
+        self._sph = np.concatenate([self._sph[keep], sph])
+        self._pose = np.concatenate([self._pose[keep], pose])
+        self._lo = np.concatenate([self._lo[keep], lo])
+        self._size = np.concatenate([self._size[keep], size])
+
     def _add(self, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray, size: np.ndarray) -> None:
         self._sph = np.concatenate([self._sph, sph])
         self._pose = np.concatenate([self._pose, pose])
@@ -367,9 +371,13 @@ class TouchedRows:
         self._size = np.concatenate([self._size, size])
 
 
-def _flat(idx: np.ndarray, r: int) -> np.ndarray:
-    """(n,) int keys of (n, 3) cell indices at resolution r."""
-    return (idx[:, 0] * r + idx[:, 1]) * r + idx[:, 2]
+def _split_now(a: Abstraction, r: int, lo: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """(n,) bool: which of the leaves (corner (n, 3), side (n,) in Max voxels) are at resolution r and split."""
+    s = a.max_res // r
+    out = size == s
+    idx = lo[out] // s
+    out[out] = a.refined[r][idx[:, 0], idx[:, 1], idx[:, 2]]
+    return out
 
 
 def _rows_of(stencil: Stencil) -> tuple[np.ndarray, np.ndarray]:
