@@ -415,14 +415,19 @@ def poses_touching_solid(stencil: Stencil, abstraction: Abstraction, poses: np.n
         p = np.arange(stencil.n_poses) if poses is None else np.unique(np.asarray(poses, dtype=np.int64))
         pose, c, lim = _pose_rows(stencil, p)
     else:
-        _, count, _, sph = lists
+        _, count, vox, sph = lists
         pose = np.repeat(np.arange(len(count)), count)
-        row = np.unique(pose * stencil.n_spheres + sph)  # each listed row once
-        sph, pose = row % stencil.n_spheres, row // stencil.n_spheres
         if poses is not None:
             keep = np.isin(pose, np.asarray(poses, dtype=np.int64))
-            sph, pose = sph[keep], pose[keep]
+            pose, vox, sph = pose[keep], vox[keep], sph[keep]
+        # an entry's voxel is touched (it holds the leaf's point nearest the centre): SOLID, its pose is one
+        occ = abstraction.grid.occupancy
+        sure = np.unique(pose[occ[vox[:, 0], vox[:, 1], vox[:, 2]]])
+        rest = ~np.isin(pose, sure)
+        row = np.unique(pose[rest] * stencil.n_spheres + sph[rest])  # the other poses' listed rows, once each
+        sph, pose = row % stencil.n_spheres, row // stencil.n_spheres
         c, lim = stencil.centre[sph, pose], exact_limit(stencil.rho[sph, pose])
+        return np.union1d(sure, pose[rows_touching_solid(c, lim, abstraction)])
     return np.unique(pose[rows_touching_solid(c, lim, abstraction)])
 
 

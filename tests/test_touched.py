@@ -207,3 +207,23 @@ def test_solid_leaves_in_a_box_are_every_solid_leaf_meeting_it():
                     if a.pyramid[r][tuple(i)] and np.all(c < np.minimum(hi, 32)) and np.all(c + s > lo):
                         want.add((*map(int, c), s))
             assert got == want
+
+
+def test_poses_touching_solid_from_the_lists_is_the_full_test(problem):
+    """Given the touched lists, only listed rows are tested (and a listed SOLID voxel settles its pose): the same
+    poses as testing every row, at every stage of refinement and for a subset of poses."""
+    from voxcegar.core.touched import poses_touching_solid
+    a = Abstraction(problem.grid, 4)
+    st = problem.stencil
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        lists = touched_rows(st, a)
+        assert poses_touching_solid(st, a, lists=lists).tolist() == poses_touching_solid(st, a).tolist()
+        sub = rng.choice(st.n_poses, st.n_poses // 3, replace=False)
+        assert (poses_touching_solid(st, a, sub, lists=lists).tolist() == poses_touching_solid(st, a, sub).tolist())
+        vox = lists[2]
+        for e in rng.choice(len(vox), min(4, len(vox)), replace=False) if len(vox) else []:
+            leaf = a.leaf_of(tuple(vox[e]))
+            if leaf.res < a.max_res and a.is_leaf(leaf):
+                a.refine(leaf)
+    assert len(poses_touching_solid(st, a)) > 0
