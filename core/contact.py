@@ -91,11 +91,11 @@ def nearest_boxes(p: np.ndarray, lo: np.ndarray, size: float, tree: Any = None) 
 
 
 def least_within(p: np.ndarray, radius: np.ndarray, lo: np.ndarray, size: float, offset: np.ndarray,
-                 per_box: bool = False) -> np.ndarray:
+                 per_box: bool = False, tree: Any = None) -> np.ndarray:
     """min over pairs of ``point_box_distance - offset[i]``, per point (k,) or per cube (n,) with ``per_box``,
     exact wherever some cube is within ``radius[i]`` of point i that attains it; inf, or a value above
     that reach, elsewhere (only :func:`boxes_within` pairs are measured). The dense minimum's numbers."""
-    ia, ib = boxes_within(p, radius, lo, size)
+    ia, ib = boxes_within(p, radius, lo, size, tree)
     out = np.full(len(lo) if per_box else len(p), np.inf)
     if len(ia):
         v = point_box_distance(p[ia], lo[ib], lo[ib] + size) - np.asarray(offset, dtype=float)[ia]

@@ -309,7 +309,8 @@ class ArmBody(Body):
         return float(gaps[s]), (int(v[0]), int(v[1]), int(v[2]))
 
     def _part_gaps(self, centres: np.ndarray, horizon: np.ndarray, clearance: float, occ: np.ndarray,
-                   translate: np.ndarray, vs: float, parts: list[int] | None = None) -> np.ndarray:
+                   translate: np.ndarray, vs: float, parts: list[int] | None = None,
+                   windows: dict[int, tuple] | None = None) -> np.ndarray:
         """(P,) metres: a lower bound of each part's margin (distance of the padded shape beyond the clearance
         from every SOLID voxel) from its cover at ``centres`` (S, 3), looking ``horizon`` (P,) metres out: the
         least over its spheres of (distance to a SOLID voxel - radius - clearance) where that is at most the
@@ -321,20 +322,26 @@ class ArmBody(Body):
                 continue
             c, r = centres[sel], self.radii[sel]
             reach = r + (clearance + float(horizon[i]) + 1e-12)
-            pad = (reach + 1e-9 * (1.0 + reach))[:, None]
-            vox = solid_voxels_near(occ, translate, vs, (c - pad).min(axis=0), (c + pad).max(axis=0))
+            if windows is not None:  # the step's window holds every voxel this one would
+                vox, lo, tree = windows[i]
+            else:
+                pad = (reach + 1e-9 * (1.0 + reach))[:, None]
+                vox = solid_voxels_near(occ, translate, vs, (c - pad).min(axis=0), (c + pad).max(axis=0))
+                lo, tree = translate + vox * vs, None
             if len(vox):
-                gaps[sel] = least_within(c, reach, translate + vox * vs, vs, r)
+                gaps[sel] = least_within(c, reach, lo, vs, r, tree=tree)
         out = np.full(len(self.parts), np.inf)
         np.minimum.at(out, self.sphere_part, gaps - clearance)
         return out
 
     def exact_at(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                 voxel_size: float, parts: list[int] | None = None, horizon: float = 0.0) -> list[dict]:
+                 voxel_size: float, parts: list[int] | None = None, horizon: float = 0.0,
+                 windows: dict[int, tuple] | None = None) -> list[dict]:
         """The exact margins of ``parts`` (default all) at one configuration: per part {part, margin, voxel,
         point}, margin = the witness distance from the padded shape minus the clearance (<= 0: contact up to
         FLOAT_TOL); only SOLID voxels within ``horizon`` metres beyond the clearance of its cover are looked at
-        (none: margin inf)."""
+        (none: margin inf). ``windows``: per part (voxels, their corners, k-d tree) holding every voxel the
+        part's own window would (:meth:`_step_windows`; the same result: voxels farther are never kept)."""
         frames = self._frames(config)
         reach = self.padding + clearance
         out = []
@@ -342,17 +349,20 @@ class ArmBody(Body):
             p = self.parts[i]
             T = frames[p.link][0]
             cw = p.centres @ T[:3, :3].T + T[:3, 3]
-            pad = p.radii + clearance + horizon
-            lo_w, hi_w = (cw - pad[:, None]).min(axis=0), (cw + pad[:, None]).max(axis=0)
-            vox = solid_voxels_near(occupancy, translate, voxel_size, lo_w, hi_w)
+            if windows is not None:
+                vox, lo, tree = windows[i]
+            else:
+                pad = p.radii + clearance + horizon
+                lo_w, hi_w = (cw - pad[:, None]).min(axis=0), (cw + pad[:, None]).max(axis=0)
+                vox = solid_voxels_near(occupancy, translate, voxel_size, lo_w, hi_w)
+                lo, tree = translate + vox * voxel_size, None
             best: dict[str, Any] = {"part": i, "margin": np.inf, "voxel": None, "point": None}
             if len(vox):
-                lo = translate + vox * voxel_size
                 # a lower bound per voxel from the cover (it contains the padded shape); only voxels some
                 # sphere comes near, nearest first, in batches until the bound passes the best witness
                 # (measured only where a voxel may be kept: the same numbers as over every sphere and voxel)
                 lb_cover = least_within(cw, p.radii + (reach + horizon - self.padding), lo, voxel_size, p.radii,
-                                        per_box=True) + self.padding               # of the bare shapes
+                                        per_box=True, tree=tree) + self.padding    # of the bare shapes
                 keep = np.flatnonzero(lb_cover <= reach + horizon)
                 for shape in p.shapes if len(keep) else []:
                     # per shape a sharper lower bound (its bounding box); a witness only where it may touch
@@ -386,6 +396,26 @@ class ArmBody(Body):
             out.append(best)
         return out
 
+    def _step_windows(self, ca: np.ndarray, cb: np.ndarray, horizon: float, clearance: float, occ: np.ndarray,
+                      translate: np.ndarray, vs: float, parts: list[int]) -> dict[int, tuple]:
+        """Per part, the SOLID voxels (voxels (n, 3), corners (n, 3) metres, k-d tree of their centres) that any
+        of its spheres can come within ``horizon`` + clearance of anywhere on the step ca -> cb: each sphere's
+        centre stays within its motion bound of where it is at ca. One window for the whole contact search."""
+        from scipy.spatial import cKDTree
+        cen = self.centres(ca)[:, 0, :]
+        pad = self.radii + clearance + horizon + self.step_bounds(ca, cb)[:, 0]
+        pad = pad + 1e-9 * (1.0 + pad)
+        out: dict[int, tuple] = {}
+        for i in parts:
+            sel = np.flatnonzero(self.sphere_part == i)
+            if not len(sel):
+                continue
+            c, d = cen[sel], pad[sel][:, None]
+            vox = solid_voxels_near(occ, translate, vs, (c - d).min(axis=0), (c + d).max(axis=0))
+            lo = translate + vox * vs
+            out[i] = (vox, lo, cKDTree(lo + 0.5 * vs) if len(vox) else None)
+        return out
+
     def step_contact(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
                      translate: np.ndarray, voxel_size: float,
                      parts: list[int] | None = None) -> tuple[float, dict] | None:
@@ -400,15 +430,16 @@ class ArmBody(Body):
         bound = self.part_coeff @ dq                                              # (P,)
         args = (clearance, occupancy, translate, voxel_size)
         active = list(range(len(self.parts))) if parts is None else list(parts)
+        windows = self._step_windows(ca, cb, float(bound[active].max()) if active else 0.0, *args, parts=active)
         t = 0.0
         for _ in range(MAX_CONTACT_NODES):
             c = ca + t * (cb - ca)
             horizon = bound * (1.0 - t)
-            lower = self._part_gaps(self.centres(c)[:, 0, :], horizon, *args, parts=active)
+            lower = self._part_gaps(self.centres(c)[:, 0, :], horizon, *args, parts=active, windows=windows)
             active = [i for i in active if lower[i] <= horizon[i] + 1e-12]
             if not active:
                 return None
-            found = self.exact_at(c, *args, parts=active, horizon=float(horizon[active].max()))
+            found = self.exact_at(c, *args, parts=active, horizon=float(horizon[active].max()), windows=windows)
             hit = min(found, key=lambda f: f["margin"])
             if hit["margin"] <= 0.0:
                 return t, hit
