@@ -281,6 +281,11 @@ class TouchedRows:
         new = a.log[self._log:]
         self._log = len(a.log)
         kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
+        # the pairs held drop those whose leaf split; the children's pairs collect apart (a child may split in
+        # the same batch, at the next resolution), so the held pairs are copied once, at the end
+        drop = np.zeros(len(self._sph), dtype=bool)
+        add: list[np.ndarray] = [np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                                 np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)]
         for r in sorted({leaf.res for leaf in new}):
             s = m // r
             in_set = _split_now(a, r, self._leaf_lo, self._leaf_size)
@@ -291,10 +296,14 @@ class TouchedRows:
             child = child[a.pyramid[2 * r][child[:, 0], child[:, 1], child[:, 2]]]
             self._leaf_lo = np.concatenate([self._leaf_lo[~in_set], child * (s // 2)])
             self._leaf_size = np.concatenate([self._leaf_size[~in_set], np.full(len(child), s // 2, dtype=np.int64)])
-            hit = _split_now(a, r, self._lo, self._size)
-            if not hit.any():
+            hit = _split_now(a, r, self._lo, self._size) & ~drop
+            hit_new = _split_now(a, r, add[2], add[3])
+            if not hit.any() and not hit_new.any():
                 continue
-            sph, pose, parent = self._sph[hit], self._pose[hit], self._lo[hit] // s
+            drop |= hit
+            sph = np.concatenate([self._sph[hit], add[0][hit_new]])
+            pose = np.concatenate([self._pose[hit], add[1][hit_new]])
+            parent = np.concatenate([self._lo[hit], add[2][hit_new]]) // s
             # each row that touched a split leaf against that leaf's 8 children: SOLID and within reach
             sph, pose = np.repeat(sph, 8), np.repeat(pose, 8)
             cell = (parent[:, None, :] * 2 + kids[None]).reshape(-1, 3)
@@ -304,7 +313,12 @@ class TouchedRows:
             c, lim = st.centre[sph, pose], exact_limit(st.rho[sph, pose])
             gap = np.maximum(0.0, np.maximum(lo - c, c - (lo + s // 2)))
             ok = np.einsum("nk,nk->n", gap, gap) <= lim
-            self._replace(hit, sph[ok], pose[ok], lo[ok], np.full(int(ok.sum()), s // 2, dtype=np.int64))
+            keep = ~hit_new
+            add = [np.concatenate([add[0][keep], sph[ok]]), np.concatenate([add[1][keep], pose[ok]]),
+                   np.concatenate([add[2][keep], lo[ok]]),
+                   np.concatenate([add[3][keep], np.full(int(ok.sum()), s // 2, dtype=np.int64)])]
+        if drop.any() or len(add[0]):
+            self._replace(drop, *add)
 
     def _follow_edits(self, stencil: Stencil, a: Abstraction) -> None:
         """Test the rows of the poses the stencil added or changed since the last call again."""
