@@ -110,7 +110,12 @@ def pose_inflation(half: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: 
     h = np.zeros((len(half), n_poses))
     e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     for col in (0, 1) if len(e) else ():
-        np.maximum.at(h.T, e[:, col], half.T)  # h.T is a view: per pose row, all spheres
+        # per pose the max of its edges' columns: sorted by pose, one reduceat (a max is exact in any order)
+        order = np.argsort(e[:, col], kind="stable")
+        pose = e[order, col]
+        start = np.flatnonzero(np.concatenate([[True], pose[1:] != pose[:-1]]))
+        top = np.maximum.reduceat(half[:, order], start, axis=1)
+        h[:, pose[start]] = np.maximum(h[:, pose[start]], top)
     return h
 
 

@@ -104,3 +104,18 @@ def test_several_spheres_model_equals_geometry_and_union():
             env = {"pose": np.int64(p), "sph": np.int64(sph), "ox": off[:, 0], "oy": off[:, 1], "oz": off[:, 2]}
             hit |= bool(np.asarray(evaluate(model.defines["hit"], env, model)).any())
         assert hit == expect, f"pose {p}"
+
+
+def test_pose_inflation_is_the_largest_half_bound_of_each_poses_edges():
+    """body.pose_inflation (sorted edges, one reduceat) equals the per-edge maximum.at it replaced, on random
+    graphs with repeated edges, loops and poses without edges."""
+    from voxcegar.core.body import pose_inflation
+    rng = np.random.default_rng(0)
+    for P, E in [(10, 30), (500, 499), (50, 200), (7, 1)]:
+        e = rng.integers(0, P, size=(E, 2))
+        half = rng.uniform(0.0, 1.0, size=(13, E))
+        want = np.zeros((13, P))
+        for col in (0, 1):
+            np.maximum.at(want.T, e[:, col], half.T)
+        np.testing.assert_array_equal(pose_inflation(half, [tuple(x) for x in e], P), want)
+    assert pose_inflation(np.zeros((3, 0)), [], 4).shape == (3, 4)
