@@ -389,7 +389,7 @@ def _split_now(a: Abstraction, r: int, lo: np.ndarray, size: np.ndarray) -> np.n
     """(n,) bool: which of the leaves (corner (n, 3), side (n,) in Max voxels) are at resolution r and split."""
     s = a.max_res // r
     out = size == s
-    idx = lo[out] // s
+    idx = lo[out] >> (s.bit_length() - 1)  # corners are multiples of the side, a power of 2: // s, faster
     out[out] = a.refined[r][idx[:, 0], idx[:, 1], idx[:, 2]]
     return out
 
