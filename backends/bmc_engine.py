@@ -105,7 +105,8 @@ class Engine:
         self.ui: list[dict[str, Any]] = []
         self.uflags: list[Any] = []
         self.ubad: list[Any] = []
-        self.reader: Any = None  # where counterexample values are read from (a model with z3)
+        self.reader: Any = None  # where counterexample values are read from
+        self.zmodel: Any = None  # z3's model, when the solver is z3
 
     # ------------------------------------------------------------ solver plumbing
 
@@ -391,17 +392,27 @@ class Engine:
 
     def _value(self, sym: Any) -> int:
         """The value of ``sym`` in the last model: booleans as 0/1, bit-vectors as signed."""
+        w = self.tr.width
+        if self.zmodel is not None:
+            # z3's own model, not pySMT's: pySMT converts every value back into a formula (a quarter of
+            # a check's time on a 500-step counterexample)
+            import z3
+            z = self.zmodel.eval(self.base.converter.convert(sym), model_completion=True)
+            if z3.is_bool(z):
+                return int(z3.is_true(z))
+            x = z.as_long()
+            return x - (1 << w) if x >= (1 << (w - 1)) else x
         v = self.reader.get_value(sym)
         if v.is_bool_constant():
             return int(bool(v.constant_value()))
         x = int(v.constant_value())
-        w = self.tr.width
         return x - (1 << w) if x >= (1 << (w - 1)) else x
 
     def _counterexample(self, k: int) -> CheckResult:
         solver, states, inputs, star_i = self.base, self.path.states, self.path.inputs, self.star_i
         # z3's per-value get_value rebuilds the model each time: read from one model instead
-        self.reader = solver.get_model() if self.b.opts["solver"] == "z3" else solver
+        self.reader = solver
+        self.zmodel = solver.z3.model() if self.b.opts["solver"] == "z3" else None
         steps = []
         for t in range(k + 1):
             row = {v: self._value(states[t][v]) for v in self.svars}
