@@ -62,6 +62,9 @@ class Path:
         # with the path, once, not again in every check (10^5 of them on a long cycle)
         self.links: list[Any] = []
         self.checks = 0
+        # the depth of the last counterexample on this path: the next check asks there first (refinement
+        # mostly moves the first hit no earlier), a guess that orders the queries and proves nothing
+        self.last_depth: int | None = None
 
 
 class Engine:
@@ -254,11 +257,19 @@ class Engine:
         doubling = self.b.opts["search"] == "doubling"
         checked = -1      # no counterexample of depth <= checked
         next_step = 0     # next k for the induction step case
+        # doubling: first the depths below the last check's counterexample (one query, usually UNSAT), then
+        # that depth alone, then doubling on; a shortest counterexample either way
+        guesses = [] if not doubling or self.path.last_depth is None else \
+            [g for g in (self.path.last_depth - 1, self.path.last_depth) if g >= 0]
         try:
             while True:
                 hi = checked + 1
                 if doubling and checked >= 0:
                     hi = 2 * checked + 2
+                while guesses and guesses[0] <= checked:
+                    guesses.pop(0)
+                if guesses:
+                    hi = guesses.pop(0)
                 hi = min(hi, max_depth)
                 if diameter is not None:
                     hi = min(hi, diameter)
@@ -433,6 +444,7 @@ class Engine:
             raise BackendError(f"bmc: counterexample of length {trace.length} already violates "
                                f"{inv} at step {cut.length - 1} (not shortest: a translation bug)")
         self.stats["depth"] = k
+        self.path.last_depth = k
         return CheckResult(Verdict.UNSAFE, "bmc", trace=trace, seconds=time.perf_counter() - self.t0,
                            stats=dict(self.stats))
 

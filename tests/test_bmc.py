@@ -398,3 +398,28 @@ def test_unreachable_bad_poses_need_the_threshold_or_a_deep_induction():
     # the longest simple path into 30 is 11..30 (20 states): k = 20 closes
     assert (ind.verdict, ind.proof, ind.stats["k"]) == (Verdict.SAFE, Proof.K_INDUCTION, 20)
     assert BmcBackend(threshold=False, max_depth=19).check(m).verdict is Verdict.UNKNOWN
+
+
+def test_checks_on_one_path_stay_shortest_whatever_the_last_depth():
+    """One backend, one transition part, bad states that move earlier, later and away (the refinement loop's
+    checks on one path): the doubling search asks at the last counterexample's depth first, and every answer
+    is still the explicit backend's (shortest lengths, the proof at the end)."""
+    p, k = Var("p"), Var("k")
+
+    def walk(bad: set[int]) -> Model:
+        hit = Or(tuple(And((p.eq(b), k.eq(1))) for b in sorted(bad))) if bad else Const(False)
+        return Model("walk", {"p": IntType(0, 40)}, inputs={"k": IntType(0, 1)}, init={"p": (Const(0),)},
+                     next={"p": (Ite(p.lt(40), p + 1, p), Ite(p.lt(39), p + 2, p))},
+                     invariants={"ok": Not(hit)}).validate()
+
+    bmc = BmcBackend(search="doubling")
+    for bad in ({10}, {10}, {4, 30}, {30}, {37}, {38, 6}, set(), {21}):
+        m = walk(bad)
+        ref, res = ExplicitBackend().check(m), bmc.check(m)
+        assert res.verdict is ref.verdict, bad
+        if ref.verdict is Verdict.UNSAFE:
+            assert res.trace.length == ref.trace.length, bad
+            assert replay(m, res.trace).length == ref.trace.length
+        else:
+            assert res.proof is not None
+    assert bmc._path is not None and bmc._path.checks == 8   # one path served every check
