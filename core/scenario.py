@@ -308,10 +308,11 @@ def _tree_scenario(c: _Checker, doc: dict, p: Path, *, name: str, environment: E
     if "segment" in motion:
         raise c.fail("motion.segment", _MISSING, "not used with [behaviour] tree (the tree's motions and [targets] "
                      "are the motion)")
-    if attach:
-        raise c.fail("robot.attach", _MISSING, "payloads with a behaviour tree are not supported yet")
     spec = parse_behaviour(c, doc["behaviour"], doc.get("targets"), p.parent, step, arm)
     compiled = compile_behaviour(spec)
+    if attach:   # present on the motions named (node path, or node and target) and where they start
+        from .robot.spec import attach_parts
+        attach_parts(c, arm, attach, list(compiled.graph.segment_names))
     verify = _verify(c, doc.get("verify", {}))
     return Scenario(path=p, name=name, environment=environment, radius=radius, step=step, segments=[],
                     start=spec.start, next={}, verify=verify, warnings=unused(spec.tree, spec.motions, spec.outcomes),

@@ -321,3 +321,62 @@ def test_a_run_through_motion_refinement_keeps_its_ticks(tmp_path):
     # the post's voxel row starts at y = 1.175 (64 voxels of 25 mm): the sphere centre is 40 mm before it
     assert k["position"] == pytest.approx([1.4, 1.135, 0.8], abs=1e-9)
     assert k["motion_distance"] == pytest.approx(0.335, abs=1e-9)
+
+
+PAYLOAD = ('[[robot.attach]]\nlink = "tool0"\nname = "long part"\nsegments = [{segments}]\n'
+           'boxes = [{{ min = [-0.02, -0.02, 0.0], max = [0.02, 0.02, 0.30] }}]\n')
+
+
+def payload_scenarios(tmp_path, carried: str) -> tuple:
+    """The arm tree (home -> pick_above -> pick -> pick_above) and the same waypoints as two segments, "down"
+    and "up", with a 30 cm part on tool0 carried on ``carried`` ("down" or "up": the tree's first two motions
+    or its last)."""
+    tree, segs = arm_scenario(tmp_path, "tree"), tmp_path / "segments.toml"
+    t = tree.read_text()
+    names = ('"Main/Sequence/MoveJ[1]", "Main/Sequence/MoveJ[2]"' if carried == "down"
+             else '"Main/Sequence/MoveJ[3](target=pick_above)"')
+    tree.write_text(t.replace("[motion]", PAYLOAD.format(segments=names) + "[motion]"))
+    head = t[:t.index("[behaviour]")]
+    w = {k: JOINTS[k] for k in JOINTS}
+    segs.write_text(head.replace("[motion]", PAYLOAD.format(segments=f'"{carried}"') + "[motion]")
+                    + f'[[motion.segment]]\nname = "down"\njoints = {[w["home"], w["pick_above"], w["pick"]]}\n'
+                    + f'[[motion.segment]]\nname = "up"\njoints = {[w["pick"], w["pick_above"]]}\n')
+    return tree, segs
+
+
+@pytest.mark.parametrize("carried", ["down", "up"])
+def test_a_tree_carries_a_payload_on_the_motions_it_names(tmp_path, carried):
+    """A payload on a tree's motions (by node path, or node and target) is where the same payload on the same
+    motions as segments is: the same verdict, and the same first contact, by the part, on the same motion."""
+    from conftest import need
+    need("yourdfpy")
+    from voxcegar.backends.explicit import ExplicitBackend
+    from voxcegar.core.loop import problem_from
+    from voxcegar.core.loop import run as run_loop
+    from voxcegar.core.plugins import encodings, refiners
+    tree, segs = payload_scenarios(tmp_path, carried)
+    out = []
+    for f in (tree, segs):
+        sc = load_scenario(f)
+        prob = problem_from(sc, 32, source=str(f))
+        out.append(run_loop(prob, ExplicitBackend(), refiners()["all-at-pose"](), encodings()["touched"](), 4,
+                            timeout=300))
+    a, b = out
+    assert a.verdict is b.verdict, (a.reason, b.reason)
+    if a.verdict is Verdict.UNSAFE:
+        ca, cb = a.contact, b.contact
+        assert ca.part == cb.part == "long part" and ca.voxel == cb.voxel
+        np.testing.assert_allclose(ca.config, cb.config, atol=1e-9)
+        # the tree's motion is the segment's: "up" is the tree's last MoveJ
+        ga, cexa = a.counterexample.graph, a.counterexample
+        seg_a = ga.segment_names[ga.segment_of[cexa.poses[ca.step]]]
+        gb, cexb = b.counterexample.graph, b.counterexample
+        seg_b = gb.segment_names[gb.segment_of[cexb.poses[cb.step]]]
+        assert ("MoveJ[3]" in seg_a) == (seg_b == "up") == (carried == "up"), (seg_a, seg_b)
+
+
+def test_a_tree_payload_naming_no_motion_is_one_line(tmp_path):
+    tree, _ = payload_scenarios(tmp_path, "up")
+    tree.write_text(tree.read_text().replace("MoveJ[3](target=pick_above)", "MoveJ[9]"))
+    with pytest.raises(InputError, match=r"robot\.attach\[0\]\.segments\[0\].*names no segment \(segments: 'start'"):
+        load_scenario(tree)

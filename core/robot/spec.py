@@ -92,11 +92,17 @@ def attach_parts(c: Any, body: Any, attach: list[dict], segment_names: list[str]
         link = c.string(c.required(t, key, "link"), f"{key}.link", nonempty=True)
         if link not in links:
             raise c.fail(f"{key}.link", link, "names no link of the robot")
-        segs = [c.string(s, f"{key}.segments[{j}]") for j, s in enumerate(c.list_(c.required(t, key, "segments"),
-                                                                                   f"{key}.segments"))]
-        for j, s in enumerate(segs):
-            if s not in segment_names:
-                raise c.fail(f"{key}.segments[{j}]", s, "names no segment")
+        given = [c.string(s, f"{key}.segments[{j}]") for j, s in enumerate(c.list_(c.required(t, key, "segments"),
+                                                                                    f"{key}.segments"))]
+        segs: list[str] = []
+        for j, s in enumerate(given):
+            # a tree's segments are a motion node and its target ("Main/Sequence/MoveJ(target=pick)"): the node's
+            # path names every target it moves to
+            full = [n for n in segment_names if n == s or n.startswith(s + "(")]
+            if not full:
+                known = ", ".join(repr(n) for n in segment_names[:6]) + (", ..." if len(segment_names) > 6 else "")
+                raise c.fail(f"{key}.segments[{j}]", s, f"names no segment (segments: {known})")
+            segs += full
         shapes: list[Shape] = []
         for j, b in enumerate(c.list_(t.get("boxes", []), f"{key}.boxes")):
             bk = f"{key}.boxes[{j}]"
