@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -101,6 +102,20 @@ def agree(a: dict[str, Any] | None, b: dict[str, Any] | None) -> str:
         return "yes"
     what = ["verdict", "poses", "contact", "voxel"]
     return "no: " + ",".join(w for w, x, y in zip(what, sa, sb, strict=False) if x != y)
+
+
+def per_backend(backends: list[str], run_one: Callable[[str], tuple[dict[str, Any], dict[str, Any] | None]],
+                keep: Callable[[dict[str, Any]], None]) -> None:
+    """Run ``run_one(backend) -> (row, report)`` for each backend in turn, set each non-explicit row's
+    ``agree`` against the explicit run's report (run it first), and ``keep`` every row as it comes."""
+    reference = None
+    for backend in backends:
+        row, rep = run_one(backend)
+        if backend == "explicit":
+            reference = rep
+        else:
+            row["agree"] = agree(rep, reference)
+        keep(row)
 
 
 def dump(rep: dict[str, Any] | None, path: Path) -> None:

@@ -22,7 +22,7 @@ import re
 from pathlib import Path
 
 from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import agree, code_version, dump, summary, verify
+from _cli_run import code_version, dump, per_backend, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "ur5_cell"
@@ -66,31 +66,30 @@ def main() -> None:
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLS + ["cover_radius", "step", "refine", "commit"], extrasaction="ignore")
         w.writeheader()
+        def keep(row: dict) -> None:
+            rows.append(row)
+            w.writerow(row)
+            fh.flush()
+            print(line(row, COLS, COLS), flush=True)
+
         for scen in args.scenarios.split(","):
             toml = scenario_file(scen, args.cover_radius, args.step, args.cache)
-            reference = None
-            for backend in args.backends.split(","):
+
+            def run_one(backend: str, scen: str = scen, toml: Path = toml) -> tuple[dict, dict | None]:
                 commit, load = code_version(ROOT), round(os.getloadavg()[0], 1)  # load: other users of the cores
                 r = verify(toml, backend=backend, base=4, max_res=args.max, timeout=args.timeout, refine=args.refine)
                 rep = r["report"]
                 dump(rep, args.cache / "reports" / f"ur5_{scen}_{args.max}_{backend}.json")
                 contact = ((rep or {}).get("counterexample") or {}).get("contact") or {}
-                row = {"scenario": scen, "backend": backend, "max": args.max, "verdict": r["verdict"],
-                       "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
-                       "spheres": (rep or {}).get("spheres", ""), "link": contact.get("link", ""),
-                       "cover_ref": sum(len([m for m in it.get("motion", []) if m.get("kind") == "cover"])
-                                        for it in (rep or {}).get("iterations", [])) if rep else "",
-                       "cover_radius": args.cover_radius, "step": args.step, "refine": args.refine,
-                       "commit": commit, "load": load,
-                       **summary(rep)}
-                if backend == "explicit":
-                    reference = rep
-                else:
-                    row["agree"] = agree(rep, reference)
-                rows.append(row)
-                w.writerow(row)
-                fh.flush()
-                print(line(row, COLS, COLS), flush=True)
+                return ({"scenario": scen, "backend": backend, "max": args.max, "verdict": r["verdict"],
+                         "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
+                         "spheres": (rep or {}).get("spheres", ""), "link": contact.get("link", ""),
+                         "cover_ref": sum(len([m for m in it.get("motion", []) if m.get("kind") == "cover"])
+                                          for it in (rep or {}).get("iterations", [])) if rep else "",
+                         "cover_radius": args.cover_radius, "step": args.step, "refine": args.refine,
+                         "commit": commit, "load": load, **summary(rep)}, rep)
+
+            per_backend(args.backends.split(","), run_one, keep)
     print(f"\nCSV: {args.out}")
     print(table(rows, f"UR5, cover_radius {args.cover_radius:g} m, step {args.step:g} m, Max {args.max}, base 4, "
                 f"refine {args.refine}, end to end through the CLI ({head})", COLS))

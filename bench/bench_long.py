@@ -19,7 +19,7 @@ import re
 from pathlib import Path
 
 from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import agree, code_version, dump, summary, verify
+from _cli_run import code_version, dump, per_backend, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "pick_and_place"
@@ -59,25 +59,25 @@ def main() -> None:
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLS + ["commit"], extrasaction="ignore")
         w.writeheader()
+        def keep(row: dict) -> None:
+            rows.append(row)
+            w.writerow(row)
+            fh.flush()
+            print(line(row, COLS, COLS), flush=True)
+
         for scen in args.scenarios.split(","):
             toml = scenario_file(scen, args.step, args.cache)
-            reference = None
-            for backend in args.backends.split(","):
+
+            def run_one(backend: str, scen: str = scen, toml: Path = toml) -> tuple[dict, dict | None]:
                 commit, load = code_version(ROOT), round(os.getloadavg()[0], 1)  # load: other users of the cores
                 r = verify(toml, backend=backend, base=4, max_res=args.max, timeout=args.timeout)
                 rep = r["report"]
                 dump(rep, args.cache / "reports" / f"long_{scen}_{args.max}_{backend}.json")
-                row = {"scenario": scen, "backend": backend, "max": args.max, "step": args.step,
-                       "verdict": r["verdict"], "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
-                       "commit": commit, "load": load, **summary(rep)}
-                if backend == "explicit":
-                    reference = rep
-                else:
-                    row["agree"] = agree(rep, reference)
-                rows.append(row)
-                w.writerow(row)
-                fh.flush()
-                print(line(row, COLS, COLS), flush=True)
+                return ({"scenario": scen, "backend": backend, "max": args.max, "step": args.step,
+                         "verdict": r["verdict"], "wall_s": r["wall_s"], "peak_mb": r["peak_mb"], "note": r["note"],
+                         "commit": commit, "load": load, **summary(rep)}, rep)
+
+            per_backend(args.backends.split(","), run_one, keep)
     print(f"\nCSV: {args.out}")
     print(table(rows, f"the paper's cycle at step {args.step:g} m, Max {args.max}, base 4, end to end through "
                 f"the CLI ({head})", COLS))
