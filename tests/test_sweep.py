@@ -101,7 +101,7 @@ def test_timeout_cell_shows_as_such_and_the_sweep_goes_on(tmp_path):
 
 
 def test_cli_timeout_per_run(tmp_path, capsys):
-    code = cli.main(["sweep", str(COLLISION), "--max", "128", "--base", "2", "--timeout-per-run", "0.05",
+    code = cli.main(["sweep", str(COLLISION), "--max", "128", "--base", "2", "--timeout-per-run", "0.001",
                      "--jobs", "1", "--output", str(tmp_path), "--quiet"])
     assert code == 0
     assert "timeout" in capsys.readouterr().out
