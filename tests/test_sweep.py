@@ -84,7 +84,7 @@ def test_png_has_the_expected_size_and_is_not_blank(collision_sweep):
 
 
 def test_timeout_cell_shows_as_such_and_the_sweep_goes_on(tmp_path):
-    slow = sweep.Cell(str(COLLISION), "explicit", "single", 2, 128, timeout=0.05)
+    slow = sweep.Cell(str(COLLISION), "explicit", "single", 2, 128, timeout=0.001)
     fast = sweep.Cell(str(COLLISION), "explicit", "single", 8, 8, timeout=120)
     killed = sweep.Cell(str(COLLISION), "explicit", "single", 4, 16, timeout=0.01)
     rows = sweep.run_sweep([slow, fast], jobs=2)
