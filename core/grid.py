@@ -183,10 +183,11 @@ def _pool_rows(n: int, factor: int) -> int:
 
 
 def pool_bytes(n: int, factor: int) -> int:
-    """Bytes :func:`or_pool` of an n^3 grid by ``factor`` allocates: the output and a slab's halvings."""
+    """Bytes :func:`or_pool` of an n^3 grid by ``factor`` allocates: the output (twice: a permuted view's is
+    permuted back into a copy) and a slab's halvings."""
     if factor == 1:
         return 0
-    return (n // factor) ** 3 + min(n, _pool_rows(n, factor)) * n * n
+    return 2 * (n // factor) ** 3 + min(n, _pool_rows(n, factor)) * n * n
 
 
 def reduce_to(grid: VoxelGrid, max_res: int, what: str = "OR-pooling", memory_limit: int | None = None) -> VoxelGrid:
