@@ -47,7 +47,7 @@ import re
 import sys
 from dataclasses import dataclass, field
 
-from voxcegar.core.model import (kind_of, ARITH_OPS, BOOL_OPS, And, Binary, BoolType, Case, Const,
+from voxcegar.core.model import (kind_of, ARITH_OPS, COMPARE_OPS, And, Binary, BoolType, Case, Const,
                                  Expr, Ite, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate,
                                  lookup_runs)
 
@@ -108,13 +108,12 @@ class _Emitter:
         if not cand:
             return
         self.width = max(self.m.state[v].span()[1] for v in cand).bit_length() + 1
-        while cand:
+        while True:   # dropping a candidate can make another's options unwordable: until none drops
             self.words, self._wordable = cand, {}
             keep = {v for v in cand if all(self.wordable(o) for o in self.m.init[v] + self.m.next[v])}
             if keep == cand:
                 break
             cand = keep
-        self.words, self._wordable = cand, {}
         if not cand:
             self.width = 0
 
@@ -125,10 +124,8 @@ class _Emitter:
             return hit[1]
         lo, hi = self.bounds(e)
         ok = lo >= 0 and hi < (1 << self.width) and self.kind(e) == INT
-        if ok:
-            if isinstance(e, Const):
-                ok = True
-            elif isinstance(e, Var):
+        if ok and not isinstance(e, Const):
+            if isinstance(e, Var):
                 ok = e.name in self.words
             elif isinstance(e, Binary):
                 ok = e.op in ("+", "-") and self.wordable(e.left) and self.wordable(e.right)
@@ -235,7 +232,7 @@ class _Emitter:
 
     def binary(self, e: Binary) -> str:
         op = e.op
-        if (op not in ARITH_OPS and op not in BOOL_OPS and (self.isword(e.left) or self.isword(e.right))
+        if (op in COMPARE_OPS and (self.isword(e.left) or self.isword(e.right))
                 and self.wordable(e.left) and self.wordable(e.right)):
             return f"({self.wexpr(e.left)} {op} {self.wexpr(e.right)})"
         if op in ARITH_OPS or op in ("<", "<=", ">", ">="):
@@ -350,9 +347,10 @@ def _type_text(t: object, state: bool = False) -> str:
     return f"{lo}..{hi}"
 
 
-def _assigns(em: _Emitter, model: Model) -> tuple[list[str], dict[str, tuple[str, int]], list[tuple[str, str]]]:
-    """(the ASSIGN lines, then INIT/TRANS sections of words with several options; range check -> (variable,
-    option); range check DEFINEs) of ``model``'s state."""
+def _assigns(em: _Emitter, model: Model
+             ) -> tuple[list[str], list[str], dict[str, tuple[str, int]], list[tuple[str, str]]]:
+    """(the ASSIGN lines, the INIT/TRANS sections of words with several options, range check -> (variable,
+    option), range check DEFINEs) of ``model``'s state."""
     assigns: list[str] = []
     sections: list[str] = []
     range_checks: dict[str, tuple[str, int]] = {}
@@ -388,7 +386,7 @@ def _assigns(em: _Emitter, model: Model) -> tuple[list[str], dict[str, tuple[str
             continue
         rhs = opts[0] if len(opts) == 1 else "{" + ", ".join(opts) + "}"
         assigns.append(f"  next(v_{v}) := {rhs};\n")
-    return assigns + sections, range_checks, range_defs
+    return assigns, sections, range_checks, range_defs
 
 
 def emit(model: Model, word_min: int = WORD_MIN) -> Emitted:
@@ -417,7 +415,7 @@ def emit(model: Model, word_min: int = WORD_MIN) -> Emitted:
         e = model.defines[n]
         defines.append(("d_" + n, em.as_(e, em.kind(e))))   # a word read by an integer define: toint
 
-    assigns, range_checks, range_defs = _assigns(em, model)
+    assigns, sections, range_checks, range_defs = _assigns(em, model)
 
     inv_defs: list[tuple[str, str]] = []
     inv_map: dict[str, str] = {}
@@ -428,9 +426,9 @@ def emit(model: Model, word_min: int = WORD_MIN) -> Emitted:
     w("DEFINE\n")
     for name, text in defines + em.helpers + range_defs + inv_defs:
         w(f"  {name} := {text};\n")
-    if any(line.startswith("  ") for line in assigns):
+    if assigns:
         w("ASSIGN\n")
-    for line in sorted(assigns, key=lambda x: not x.startswith("  ")):   # INIT/TRANS sections after ASSIGN
+    for line in assigns + sections:
         w(line)
     for n in model.invariants:
         w(f"INVARSPEC NAME p_{n} := c_{n};\n")
