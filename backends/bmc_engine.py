@@ -108,8 +108,7 @@ class Engine:
         self.ui: list[dict[str, Any]] = []
         self.uflags: list[Any] = []
         self.ubad: list[Any] = []
-        self.reader: Any = None  # where counterexample values are read from
-        self.zmodel: Any = None  # z3's model, when the solver is z3
+        self.zmodel: Any = None  # z3's model of the last counterexample, when the solver is z3
 
     # ------------------------------------------------------------ solver plumbing
 
@@ -413,7 +412,7 @@ class Engine:
                 return int(z3.is_true(z))
             x = z.as_long()
             return x - (1 << w) if x >= (1 << (w - 1)) else x
-        v = self.reader.get_value(sym)
+        v = self.base.get_value(sym)
         if v.is_bool_constant():
             return int(bool(v.constant_value()))
         x = int(v.constant_value())
@@ -422,7 +421,6 @@ class Engine:
     def _counterexample(self, k: int) -> CheckResult:
         solver, states, inputs, star_i = self.base, self.path.states, self.path.inputs, self.star_i
         # z3's per-value get_value rebuilds the model each time: read from one model instead
-        self.reader = solver
         self.zmodel = solver.z3.model() if self.b.opts["solver"] == "z3" else None
         steps = []
         for t in range(k + 1):
