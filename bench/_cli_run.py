@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -116,6 +117,26 @@ def per_backend(backends: list[str], run_one: Callable[[str], tuple[dict[str, An
         else:
             row["agree"] = agree(rep, reference)
         keep(row)
+
+
+def rewrite_scenario(src: Path, out: Path, lines: dict[str, Callable[[str], str]]) -> Path:
+    """``src`` with each line ``key = value`` of ``lines`` replaced by ``lines[key](value)`` (every key must
+    occur exactly once), written to ``out``: an example's scenario with absolute paths and bench settings."""
+    text = src.read_text()
+    for key, new in lines.items():
+        text, k = re.subn(rf"(?m)^{key} = (.*)$", lambda m, new=new: new(m.group(1)), text)
+        assert k == 1, f"{src.name} has one {key} line"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    return out
+
+
+def path_line(key: str, base: Path) -> Callable[[str], str]:
+    """For :func:`rewrite_scenario`: ``key = "<the quoted path, made absolute against base>"``."""
+    def line(value: str) -> str:
+        path = (base / value.strip('"')).resolve()
+        return f'{key} = "{path}"'
+    return line
 
 
 def dump(rep: dict[str, Any] | None, path: Path) -> None:

@@ -18,11 +18,10 @@ import argparse
 import csv
 import os
 import platform
-import re
 from pathlib import Path
 
 from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import code_version, dump, per_backend, summary, verify
+from _cli_run import code_version, dump, path_line, per_backend, rewrite_scenario, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "ur5_cell"
@@ -34,16 +33,11 @@ COLS = ["scenario", "backend", "encoding", "max", "spheres", "poses", "verdict",
 
 def scenario_file(name: str, cover_radius: float, step: float, cache: Path) -> Path:
     """The example's ``name``.toml with absolute paths, the finer cover and the finer step, in ``cache``."""
-    text = (EXAMPLE / f"{name}.toml").read_text()
-    text, k1 = re.subn(r'(?m)^binvox = "(.*)"$', lambda m: f'binvox = "{(EXAMPLE / m.group(1)).resolve()}"', text)
-    text, k2 = re.subn(r'(?m)^urdf = "(.*)"$',
-                       lambda m: f'urdf = "{(EXAMPLE / m.group(1)).resolve()}"\ncover_radius = {cover_radius}', text)
-    text, k3 = re.subn(r"(?m)^step = .*$", f"step = {step}", text)
-    assert (k1, k2, k3) == (1, 1, 1), "the example's scenario has one binvox, urdf and step line"
-    cache.mkdir(parents=True, exist_ok=True)
-    out = cache / f"ur5_{name}_r{cover_radius:g}_s{step:g}.toml"
-    out.write_text(text)
-    return out
+    return rewrite_scenario(
+        EXAMPLE / f"{name}.toml", cache / f"ur5_{name}_r{cover_radius:g}_s{step:g}.toml",
+        {"binvox": path_line("binvox", EXAMPLE),
+         "urdf": lambda v: path_line("urdf", EXAMPLE)(v) + f"\ncover_radius = {cover_radius}",
+         "step": lambda _: f"step = {step}"})
 
 
 def main() -> None:

@@ -15,11 +15,10 @@ import argparse
 import csv
 import os
 import platform
-import re
 from pathlib import Path
 
 from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import code_version, dump, per_backend, summary, verify
+from _cli_run import code_version, dump, path_line, per_backend, rewrite_scenario, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "pick_and_place"
@@ -31,14 +30,9 @@ COLS = ["scenario", "backend", "max", "step", "poses", "verdict", "length", "con
 
 def scenario_file(name: str, step: float, cache: Path) -> Path:
     """The example's ``name``.toml with an absolute grid path and ``step``, in ``cache``."""
-    text = (EXAMPLE / f"{name}.toml").read_text()
-    text, k1 = re.subn(r'(?m)^binvox = "(.*)"$', lambda m: f'binvox = "{(EXAMPLE / m.group(1)).resolve()}"', text)
-    text, k2 = re.subn(r"(?m)^step = .*$", f"step = {step}", text)
-    assert (k1, k2) == (1, 1), "the example's scenario has one binvox and one step line"
-    cache.mkdir(parents=True, exist_ok=True)
-    out = cache / f"long_{name}_s{step:g}.toml"
-    out.write_text(text)
-    return out
+    return rewrite_scenario(EXAMPLE / f"{name}.toml", cache / f"long_{name}_s{step:g}.toml",
+                            {"binvox": path_line("binvox", EXAMPLE),
+                             "step": lambda _: f"step = {step}"})
 
 
 def main() -> None:

@@ -24,7 +24,6 @@ import csv
 import json
 import os
 import platform
-import re
 import subprocess
 import sys
 import time
@@ -33,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import agree, code_version, dump, summary, verify
+from _cli_run import agree, code_version, dump, rewrite_scenario, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "pick_and_place"
@@ -63,12 +62,8 @@ def make_cell(scenario: str, n: int, cache: Path) -> Path:
         write_binvox(grid, tmp)
         tmp.rename(vox)
         del grid
-    text = (EXAMPLE / f"{scenario}.toml").read_text()
-    text, k = re.subn(r'(?m)^binvox = ".*"$', f'binvox = "{vox}"', text)
-    assert k == 1, "the example's scenario has one binvox line"
-    toml = cache / f"{scenario}_{n}.toml"
-    toml.write_text(text)
-    return toml
+    return rewrite_scenario(EXAMPLE / f"{scenario}.toml", cache / f"{scenario}_{n}.toml",
+                            {"binvox": lambda _: f'binvox = "{vox}"'})
 
 
 def fcl_row(scenario: Path, margin: float) -> dict:
