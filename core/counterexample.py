@@ -27,6 +27,7 @@ class Counterexample:
     leaf        : the abstract voxel (leaf) containing it, which the model saw as SOLID
     max_voxels  : touched Max-res voxels that are SOLID at the last pose (the over-approximation's view)
     contact     : the first exact contact along the run against the Max grid, or None (spurious)
+    values      : the graph's variables (a behaviour tree's blackboard) per state: name -> (k,) int
     """
 
     poses: np.ndarray             # (k,) int, the run's pose ids
@@ -38,6 +39,7 @@ class Counterexample:
     invariant: str = "no_collision"
     sphere: int = 0  # which of the gripper's spheres the probe belonged to
     contact: Contact | None = None
+    values: dict[str, np.ndarray] = field(default_factory=dict)
     _steps: list[dict[str, Any]] | None = field(default=None, repr=False)
 
     @property
@@ -90,6 +92,8 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     probe = tuple(int(evaluate(model.defines[n], env, model)) for n in model.meta["probe_voxel"])
     leaf = abstraction.leaf_of(probe)  # type: ignore[arg-type]
     cex = Counterexample(run, graph, probe, leaf, abstraction.box(leaf), invariant=trace.invariant)  # type: ignore[arg-type]
+    if graph.variables:
+        cex.values = trace.columns(sorted(graph.variables))
     sph = model.meta.get("sphere_input")
     if sph in model.defines:  # the per-pose lists: the sphere is the entry's
         cex.sphere = int(evaluate(model.defines[sph], env, model))
@@ -117,20 +121,24 @@ def analyse(model: Model, trace: Trace, graph: PoseGraph, stencil: Stencil,
     cex.contact = contact_of(poses)
     if cex.contact is not None and cex.contact.step < len(run) - 1:
         cex.poses = run[: cex.contact.step + 1]  # a non-shortest trace: the run ends at its first contact
+        cex.values = {x: c[: cex.contact.step + 1] for x, c in cex.values.items()}
     if cex.contact is None:
         # the last pose's inflated sphere also covers half of each step out of it: every run through
-        # the pose goes on along one of them, so a contact there is a real contact of a longer run
-        best: tuple[float, int, Contact] | None = None
-        for q in graph.successors[cex.pose]:
+        # the pose goes on along one of them, so a contact there is a real contact of a longer run. Only the
+        # steps the variables' values allow there (a tree's guards) are runs
+        best: tuple[float, int, Contact, dict[str, int]] | None = None
+        here = {x: int(c[-1]) for x, c in cex.values.items()}
+        for _, q, after in graph.moves(cex.pose, here):
             if q == cex.pose:
                 continue
             c = contact_of([cex.pose, q])  # the run before has no contact: only this step is new
             if c is not None and c.step == 1 and (best is None or (c.fraction, q) < best[:2]):
                 c.step = len(run)  # as a step of the whole run
-                best = (c.fraction, q, c)
+                best = (c.fraction, q, c, after)
         if best is not None:
             q, cex.contact = best[1], best[2]
             cex.poses = np.append(run, q)
+            cex.values = {x: np.append(c, best[3][x]) for x, c in cex.values.items()}
     return cex
 
 

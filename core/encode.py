@@ -20,7 +20,7 @@ import numpy as np
 from .abstraction import Abstraction, Leaf
 from .geometry import Stencil
 from .hookspecs import hookimpl
-from .model import (FALSE, Case, Const, Expr, IntType, Lookup, Model, Not, Var, conj, disj)
+from .model import (FALSE, Case, Const, Expr, IntType, Lookup, Model, Not, Type, Var, conj, disj)
 from .motion import PoseGraph
 from .touched import TouchedRows
 
@@ -184,6 +184,62 @@ def _successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
     return tuple(dict.fromkeys(opts))  # identical options are one choice
 
 
+def transitions(graph: PoseGraph) -> tuple[dict[str, Type], dict, dict, dict[str, Expr], dict[str, Type]]:
+    """(state, init, next, defines, inputs) of the behaviour: the pose, and the graph's variables if it has any.
+
+    Without variables ``next(pose)`` is a nondeterministic choice among the successors (:func:`successor_expr`).
+    With variables a step's pose and its updates must be one choice, so an input ``br`` picks the step and
+    ``sel`` is the step taken: ``br`` if its guard holds, else the first step whose guard holds (some step's
+    does: a tick always ends), so over all ``br`` exactly the allowed steps are taken (PoseGraph.moves)."""
+    P = graph.n_poses
+    state: dict[str, Type] = {"pose": IntType(0, P - 1)}
+    init: dict = {"pose": (Const(int(graph.start)),)}
+    if not graph.variables:
+        return state, init, {"pose": successor_expr(graph)}, {}, {}
+    kept = getattr(graph, "_guarded_kept", None)
+    if kept is not None and kept[0] == graph.version:
+        return kept[1]
+    pose, sel = Var("pose"), Var("sel")
+
+    def holds(p: int, j: int) -> Expr:
+        g = graph.guards.get((p, j))
+        if g is None:
+            return Const(True)
+        return disj([conj([Var(x).eq(v) for x, v in alt]) for alt in g])
+
+    fan = max(len(su) for su in graph.successors)
+    choose = []
+    for p in sorted({p for p, _ in graph.guards}):
+        k = len(graph.successors[p])
+        picked = [(conj([Var("br").eq(j), holds(p, j)]), Const(j)) for j in range(k)]
+        first = [(holds(p, j), Const(j)) for j in range(k)]
+        choose.append((pose.eq(p), Case(tuple(picked + first), Const(0))))
+    defines: dict[str, Expr] = {"sel": Case(tuple(choose), Var("br")) if choose else Var("br")}
+    special = []
+    for p, su in enumerate(graph.successors):
+        if su == (p + 1,):
+            continue
+        to: Expr = Const(int(su[-1]))
+        if len(su) > 1:
+            to = Case(tuple((sel.eq(j), Const(int(q))) for j, q in enumerate(su[:-1])), to)
+        special.append((pose.eq(p), to))
+    nxt: dict = {"pose": (Case(tuple(special), pose + 1) if special else pose + 1,)}
+    sets: dict[str, list[tuple[Expr, Expr]]] = {x: [] for x in graph.variables}
+    for (p, j), upd in sorted(graph.updates.items()):
+        # sel past the last step (br over a wider fan) takes the last, as next(pose) does
+        taken = sel.eq(j) if j < len(graph.successors[p]) - 1 else sel.ge(j)
+        for x, v in upd:
+            sets[x].append((conj([pose.eq(p), taken]), Const(int(v))))
+    for x, n in graph.variables.items():
+        state[x] = IntType(0, n - 1)
+        init[x] = (Const(int(graph.initial[x])),)
+        nxt[x] = (Case(tuple(sets[x]), Var(x)) if sets[x] else Var(x),)
+    inputs: dict[str, Type] = {"br": IntType(0, fan - 1)}
+    out = (state, init, nxt, defines, inputs)
+    graph._guarded_kept = (graph.version, out)  # type: ignore[attr-defined]
+    return out
+
+
 def build_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encoding: Encoding,
                 name: str = "voxcegar") -> Model:
     """The collision model of ``graph`` against the abstraction in ``view``."""
@@ -227,13 +283,15 @@ def build_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encod
     defines["inside"] = conj([c for v in (VX, VY, VZ) for c in (v.ge(0), v.le(M - 1))])
     defines["solid"] = encoding.solid(view)
     defines["hit"] = conj([Var("reach"), Var("inside"), Var("solid")])
+    state, init, nxt, tdefs, tinputs = transitions(graph)
     model = Model(
         name=name,
-        state={"pose": IntType(0, P - 1)},
-        inputs={**{f"o{a}": IntType(-R, R) for a in "xyz"}, **({"sph": IntType(0, S - 1)} if S > 1 else {})},
-        defines=defines,
-        init={"pose": (Const(int(graph.start)),)},
-        next={"pose": successor_expr(graph)},
+        state=state,
+        inputs={**{f"o{a}": IntType(-R, R) for a in "xyz"}, **({"sph": IntType(0, S - 1)} if S > 1 else {}),
+                **tinputs},
+        defines={**tdefs, **defines},
+        init=init,
+        next=nxt,
         invariants={"no_collision": Not(Var("hit"))},
         meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
               "sphere_input": "sph" if S > 1 else None,
@@ -250,7 +308,7 @@ def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, 
     sphere. The lists of every sphere at a pose are one list, so the tables have a row per pose, not per
     sphere and pose (an arm has dozens of spheres), and k ranges over the longest pose list, not spheres x the
     longest row. A counterexample names pose, sphere and voxel, hence the leaf."""
-    P, S, M = graph.n_poses, stencil.n_spheres, stencil.max_res
+    S, M = stencil.n_spheres, stencil.max_res
     first, count, vox, esph = encoding.rows(stencil, view.abstraction)  # type: ignore[attr-defined]
     K = max(1, int(count.max()) if len(count) else 1)
     pose = Var("pose")
@@ -265,13 +323,14 @@ def build_rows_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, 
     if S > 1:
         defines["sph"] = Lookup(esph if len(esph) else np.zeros(1, dtype=np.int64), Var("entry"), 0)
     defines["hit"] = Var("k").lt(Var("count"))
+    state, init, nxt, tdefs, tinputs = transitions(graph)
     model = Model(
         name=name,
-        state={"pose": IntType(0, P - 1)},
-        inputs={"k": IntType(0, K - 1)},
-        defines=defines,
-        init={"pose": (Const(int(graph.start)),)},
-        next={"pose": successor_expr(graph)},
+        state=state,
+        inputs={"k": IntType(0, K - 1), **tinputs},
+        defines={**tdefs, **defines},
+        init=init,
+        next=nxt,
         invariants={"no_collision": Not(Var("hit"))},
         meta={"kind": "voxcegar.collision", "pose_var": "pose", "probe_voxel": ("vx", "vy", "vz"),
               "sphere_input": "sph" if S > 1 else None, "max_res": M, "encoding": encoding.name,

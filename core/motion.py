@@ -6,7 +6,7 @@ the refinement loop (only the environment changes).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -61,9 +61,16 @@ class PoseGraph:
     start      : the initial pose id
     joints     : (P, D) float, an arm's joint values per pose (radians / metres), or None for a gripper
                  (then the configuration is the position); ``positions`` are then the tool point's
+    variables  : the behaviour's state besides the pose (a behaviour tree's blackboard entries): model variable
+                 name -> its number of values (it ranges over 0..n-1); ``initial`` its value at the start
+    guards     : (pose p, index j into successors[p]) -> when that step may be taken: alternatives, each a
+                 conjunction of (variable, value) tests; a step with no entry may always be taken. The steps out
+                 of a pose that some valuation allows are never none (a behaviour tree's tick always ends)
+    updates    : (p, j) -> the (variable, value) pairs that step sets; the others keep their values
 
     The robot moves on the straight line between consecutive configurations (Cartesian for the gripper,
-    joint space for an arm).
+    joint space for an arm). Guards and updates stay on their (p, j) when motion refinement cuts the step
+    p -> successors[p][j]: its first piece keeps the index j.
     """
 
     positions: np.ndarray
@@ -74,6 +81,10 @@ class PoseGraph:
     joints: np.ndarray | None = None
     #: bumped by every change of the poses or successors (what caches of the graph follow)
     version: int = 0
+    variables: dict[str, int] = field(default_factory=dict)
+    initial: dict[str, int] = field(default_factory=dict)
+    guards: dict[tuple[int, int], tuple[tuple[tuple[str, int], ...], ...]] = field(default_factory=dict)
+    updates: dict[tuple[int, int], tuple[tuple[str, int], ...]] = field(default_factory=dict)
 
     @property
     def n_poses(self) -> int:
@@ -83,6 +94,17 @@ class PoseGraph:
     def configs(self) -> np.ndarray:
         """(P, D): what the robot's motion interpolates (joint values for an arm, else positions)."""
         return self.positions if self.joints is None else self.joints
+
+    def moves(self, p: int, values: Mapping[str, int]) -> list[tuple[int, int, dict[str, int]]]:
+        """The steps out of pose ``p`` when the variables hold ``values``: (index j, successor, new values).
+
+        The meaning of ``guards`` and ``updates`` that the model's encoding (core.encode) must have."""
+        out = []
+        for j, q in enumerate(self.successors[p]):
+            g = self.guards.get((p, j))
+            if g is None or any(all(values[x] == v for x, v in alt) for alt in g):
+                out.append((j, q, {**values, **dict(self.updates.get((p, j), ()))}))
+        return out
 
     def edges(self) -> list[tuple[int, int]]:
         """Every step (p, q), p != q."""
@@ -180,7 +202,8 @@ class PoseGraph:
 
     def copy(self) -> PoseGraph:
         return PoseGraph(self.positions.copy(), self.segment_of.copy(), list(self.segment_names),
-                         list(self.successors), self.start, None if self.joints is None else self.joints.copy())
+                         list(self.successors), self.start, None if self.joints is None else self.joints.copy(),
+                         0, dict(self.variables), dict(self.initial), dict(self.guards), dict(self.updates))
 
 
 

@@ -61,7 +61,18 @@ def build_report(problem: Problem, outcome: Outcome, *, scenario: str, backend: 
         "poses_refined": outcome.graph.n_poses if outcome.graph is not None else problem.graph.n_poses,
         "notes": problem.notes,
         "warnings": problem.warnings,
+        **_blackboard(problem),
     }
+
+
+def _blackboard(problem: Problem) -> dict[str, Any]:
+    """A tree's blackboard: the entries the model keeps as variables (their values), and those enumerated with
+    the tree state (docs/behaviour.md, "The blackboard")."""
+    compiled = problem.behaviour
+    if compiled is None:
+        return {}
+    return {"blackboard": {"variables": {name: vals for name, vals in compiled.entries.values()},
+                           "enumerated": list(compiled.enumerated), "tree_states": compiled.n_states}}
 
 
 def unknown_report(*, name: str, scenario: str, reason: str, backend: str, backend_detail: str, base: int,
@@ -99,7 +110,7 @@ def _behaviour(problem: Problem, cex: Any, cex_d: dict[str, Any]) -> None:
         return
     from .behaviour.explain import branch_words, motion_distance
     poses = [int(s["pose"]) for s in cex.steps]
-    cex_d["behaviour"] = compiled.behaviour_of(poses)
+    cex_d["behaviour"] = compiled.behaviour_of(poses, cex.values)
     k_d = cex_d.get("contact")
     if k_d is None:
         return

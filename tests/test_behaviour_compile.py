@@ -37,19 +37,21 @@ def spec(tree: BtNode, outcomes: dict[str, str] | None = None, **kw) -> Behaviou
 
 
 def executions(cb: CompiledBehaviour, k: int) -> set[tuple]:
-    """Every execution of at most k ticks: ((events, position) per tick), ending at a finished state or k."""
+    """Every execution of at most k ticks: ((events, position) per tick), ending at a finished state or k.
+    The states are the compiled behaviour's: a pose and the blackboard's variables."""
     g = cb.graph
     out: set[tuple] = set()
 
-    def go(u: int, run: tuple) -> None:
+    def go(state: tuple, run: tuple) -> None:
+        u = state[0]
         if u in cb.finished or len(run) == k:
             out.add(run + ((cb.finished.get(u, "..."),),))
             return
-        for v in g.successors[u]:
+        for v, nxt in cb.after(state):
             ev = tuple((e["node"], e["status"]) for e in cb.ticks[(u, v)])
-            go(v, run + ((ev, tuple(round(float(x), 9) for x in g.positions[v])),))
+            go(nxt, run + ((ev, tuple(round(float(x), 9) for x in g.positions[v])),))
 
-    go(g.start, ())
+    go(cb.first(), ())
     return out
 
 

@@ -31,14 +31,16 @@ S, F, RUN, SKIP = "SUCCESS", "FAILURE", "RUNNING", "SKIPPED"
 
 
 def model_lts(c: CompiledBehaviour) -> R.Lts:
-    """The compiled model as labelled transitions: (the tick's events and position, finished status or None)."""
+    """The compiled model as labelled transitions: (the tick's events and position, finished status or None),
+    over its states (a pose and the blackboard's variables)."""
     g = c.graph
 
-    def nxt(u):
+    def nxt(state):
+        u = state[0]
         return [(((tuple((e["node"], e["status"]) for e in c.ticks[(u, v)]), R._rounded(g.positions[v])),
-                  c.finished.get(v)), v) for v in g.successors[u]]
+                  c.finished.get(v)), w) for v, w in c.after(state)]
 
-    return R.Lts(g.start, nxt)
+    return R.Lts(c.first(), nxt)
 
 
 def spec_of(tmp_path: Path, body: str, *, outcomes: dict[str, str] | None = None, start: str = "home",

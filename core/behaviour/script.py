@@ -24,10 +24,16 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Union
 
 from .tree import BehaviourError
 
+if TYPE_CHECKING:
+    from .board import Board
+
 Value = bool | int | str
+#: what a script runs on: a blackboard of values, or the compiler's board of assumed values
+Env = Union[dict[str, Value], "Board"]
 
 INT_MIN, INT_MAX = -32768, 32767
 
@@ -96,13 +102,13 @@ class Script:
     def _fail(self, message: str) -> BehaviourError:
         return BehaviourError(self.file, self.line, f"script {self.code!r}: {message}")
 
-    def run(self, bb: Mapping[str, Value]) -> tuple[Value | None, dict[str, Value]]:
-        """Execute the statements in order on a copy of ``bb``.
+    def run(self, bb: Env) -> tuple[Value | None, Env]:
+        """Execute the statements in order on a copy of ``bb`` (a dict, or the compiler's :class:`.board.Board`).
 
-        Returns (the value of the last statement, None for empty code; the new blackboard, a new dict).
+        Returns (the value of the last statement, None for empty code; the new blackboard, a new copy).
         BehaviourError (file:line and the code) on reading an unset entry, ``=`` to an unset entry, a type
         error or an int leaving -32768..32767."""
-        env = dict(bb)
+        env = bb.copy()
         value: Value | None = None
         for s in self._stmts:
             value = self._eval(s, env)
@@ -137,7 +143,7 @@ class Script:
             raise self._fail(f"{what} gives {v}, outside {INT_MIN}..{INT_MAX}")
         return v
 
-    def _eval(self, n: _Node, env: dict[str, Value]) -> Value:
+    def _eval(self, n: _Node, env: Env) -> Value:
         kind = n[0]
         if kind == "lit":
             return n[1]

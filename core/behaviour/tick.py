@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from ..motion import MAX_POSES, sample_polyline
-from .script import Script, Value, parse_script
+from .script import Env, Script, Value, parse_script
 from .tree import BehaviourError, BtNode
 
 if TYPE_CHECKING:
@@ -43,14 +43,14 @@ class TickState:
 
     st: list[str]
     mem: list[Any]
-    bb: dict[str, Value]
+    bb: Env                  # a dict of values, or the compiler's Board (entries as model variables)
     pos: int
     events: list[dict] = field(default_factory=list)
     mover: int = -1          # the motion node that moved the robot in this tick
     segment: int = -1        # the (node, target) segment it moved on
 
     def copy(self) -> TickState:
-        return TickState(list(self.st), list(self.mem), dict(self.bb), self.pos, list(self.events), self.mover,
+        return TickState(list(self.st), list(self.mem), self.bb.copy(), self.pos, list(self.events), self.mover,
                     self.segment)
 
 
@@ -252,7 +252,7 @@ class Ticker:
         bb: dict[str, Value] = {}
         for i in range(len(self.nodes)):
             if "_init" in self.scripts[i]:
-                _, bb = self.scripts[i]["_init"].run(bb)
+                bb = cast(dict, self.scripts[i]["_init"].run(bb)[1])
         return bb
 
     # ---- ticking -------------------------------------------------------------------------------------------
