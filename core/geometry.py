@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -71,18 +71,25 @@ def _gap2(reach: int, q: int) -> np.ndarray:
     return (gap ** 2).ravel().astype(np.int64)
 
 
-def _pose_rows(cen: np.ndarray, radii: np.ndarray, infl: np.ndarray, present: np.ndarray | None, st: Stencil,
-               reach: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The rows of spheres (k,) radii at centres (k, n, 3) metres with inflation (k, n) metres, for ``st``'s grid
-    and the probe reach ``reach``: (centre (k, n, 3) voxel units, centre voxel, sub-cell, rho, threshold)."""
+def _pose_rows(cen: np.ndarray, radii: np.ndarray, infl: np.ndarray, present: np.ndarray | None,
+               st: Stencil) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of spheres (k,) radii at centres (k, n, 3) metres with inflation (k, n) metres, for ``st``'s grid:
+    (centre (k, n, 3) voxel units, rho (k, n))."""
     c = (cen - st.translate) / st.voxel_size
-    cv = np.floor(c).astype(np.int64)
-    sub = np.clip(np.floor((c - cv) * st.q).astype(np.int64), 0, st.q - 1)
-    cv = np.clip(cv, -(reach + 1), st.max_res + reach)
     rho = (radii[:, None] + st.clearance + infl) / st.voxel_size
     if present is not None:
         rho = np.where(present, rho, -1.0)
-    return c, cv, sub, rho, _rho_threshold(rho, st.q)
+    return c, rho
+
+
+def _centre_voxel(c: np.ndarray, reach: int, max_res: int) -> np.ndarray:
+    """Each centre's voxel (voxel units -> int), clamped to -(R+1)..M+R."""
+    return np.clip(np.floor(c).astype(np.int64), -(reach + 1), max_res + reach)
+
+
+def _subcell(c: np.ndarray, q: int) -> np.ndarray:
+    """Each centre's sub-voxel cell in 0..Q-1 per axis, of its unclamped voxel."""
+    return np.clip(np.floor((c - np.floor(c)) * q).astype(np.int64), 0, q - 1)
 
 
 def exact_limit(rho: np.ndarray) -> np.ndarray:
@@ -97,23 +104,20 @@ class Stencil:
 
     The robot is S spheres whose centres are given per pose (a gripper translating, or an arm's links); P poses.
 
-    centre_voxel : (S, P, 3) int, Max-res voxel of each sphere centre, clamped to -(R+1)..M+R
-                   (a centre farther out touches no voxel of the grid either way)
-    subcell      : (S, P, 3) int in 0..Q-1
     probe_reach  : R, probe offsets range over -R..R per axis (for every sphere)
     gap2         : ((2R+1) * Q,) int, squared gap by (offset + R) * Q + subcell
-    threshold    : (S, P) int, the largest allowed sum of squared gaps per row
     rho          : (S, P) float, inflated radius per row in voxels (radius + clearance + inflation); -1 where
                    the sphere is absent (a payload on a pose that does not carry it)
     exact        : rows made exact: (sphere, pose) -> (zlo, zhi), each (2R+1, 2R+1) int by (ox+R, oy+R)
+
+    The probe encodings' integer rows follow from ``centre`` and ``rho`` and are computed when first read
+    (the per-row lists of the ``touched`` encoding never read them): ``centre_voxel``, ``subcell``,
+    ``threshold`` (properties below).
     """
 
     centre: np.ndarray            # (S, P, 3) float, sphere centres in voxel units (unclamped)
-    centre_voxel: np.ndarray
-    subcell: np.ndarray
     probe_reach: int
     gap2: np.ndarray
-    threshold: np.ndarray
     rho: np.ndarray
     max_res: int
     radii: list[float]            # metres, as given
@@ -130,6 +134,9 @@ class Stencil:
     derived: tuple[int, np.ndarray, int] | None = field(default=None, repr=False, compare=False)
     #: unique per object (a copy gets its own): what ``derived`` names, without keeping the old stencil alive
     serial: int = field(init=False, repr=False, compare=False, default_factory=lambda: next(_SERIALS))
+    #: the probe rows computed so far: name -> (the centre and rho arrays and the reach they came from, the rows)
+    _probe: dict[str, tuple[np.ndarray, np.ndarray, int, np.ndarray]] = field(init=False, repr=False, compare=False,
+                                                                       default_factory=dict)
 
     @classmethod
     def build(cls, positions: np.ndarray, translate: np.ndarray, voxel_size: float, max_res: int,
@@ -164,9 +171,7 @@ class Stencil:
         rho = (radii[:, None] + clearance + infl) / voxel_size                                 # (S, P)
         reach = _probe_reach(float(rho.max()) if rho.size else 0.0, voxel_size)
         s = len(radii)
-        st = cls(np.zeros((s, 0, 3)), np.zeros((s, 0, 3), dtype=np.int64),
-                 np.zeros((s, 0, 3), dtype=np.int64), reach, _gap2(reach, q),
-                 np.zeros((s, 0), dtype=np.int64), np.zeros((s, 0)), max_res,
+        st = cls(np.zeros((s, 0, 3)), reach, _gap2(reach, q), np.zeros((s, 0)), max_res,
                  [float(r) for r in radii], [(0.0, 0.0, 0.0)] * s,
                  float(clearance), float(voxel_size), np.asarray(translate, dtype=float), q)
         st.add_poses(cen, infl, present)
@@ -187,15 +192,13 @@ class Stencil:
         rho_top = (radii + self.clearance + np.asarray(inflation_max, dtype=float)) / self.voxel_size
         reach = _probe_reach(float(rho_top.max()) if len(rho_top) else 0.0, self.voxel_size)
         old = np.maximum(keep, 0)
-        centre, rho, sub, thr = self.centre[old], self.rho[old], self.subcell[old], self.threshold[old]
-        cv = (self.centre_voxel[old] if reach == self.probe_reach
-              else np.clip(np.floor(centre).astype(np.int64), -(reach + 1), self.max_res + reach))
+        centre, rho = self.centre[old], self.rho[old]
         rows = _pose_rows(np.asarray(centres, dtype=float).reshape(len(new), -1, 3), radii[new],
                           np.broadcast_to(np.asarray(inflation, dtype=float), (len(new), self.n_poses)),
-                          None if present is None else np.asarray(present, dtype=bool), self, reach)
-        for arr, part in zip((centre, cv, sub, rho, thr), rows, strict=True):
+                          None if present is None else np.asarray(present, dtype=bool), self)
+        for arr, part in zip((centre, rho), rows, strict=True):
             arr[new] = part
-        st = Stencil(centre, cv, sub, reach, _gap2(reach, self.q), thr, rho, self.max_res,
+        st = Stencil(centre, reach, _gap2(reach, self.q), rho, self.max_res,
                      [float(r) for r in radii], [(0.0, 0.0, 0.0)] * len(radii), self.clearance, self.voxel_size,
                      self.translate, self.q)
         st.derived = (self.serial, keep, len(self.edits))
@@ -213,13 +216,10 @@ class Stencil:
         cen = np.asarray(centres, dtype=float)
         if cen.ndim == 2:  # pose points of a translating gripper
             cen = cen[None, :, :] + np.asarray(self.offsets_m, dtype=float)[:, None, :]
-        c, cv, sub, rho, thr = _pose_rows(cen, np.asarray(self.radii), self._rows_inflation(inflation, cen.shape[1]),
-                                          present, self, self.probe_reach)
+        c, rho = _pose_rows(cen, np.asarray(self.radii), self._rows_inflation(inflation, cen.shape[1]), present, self)
         self.centre = np.concatenate([self.centre, c], axis=1)
-        self.centre_voxel = np.concatenate([self.centre_voxel, cv], axis=1)
-        self.subcell = np.concatenate([self.subcell, sub], axis=1)
         self.rho = np.concatenate([self.rho, rho], axis=1)
-        self.threshold = np.concatenate([self.threshold, thr], axis=1)
+        self._probe.clear()
         self.edits.append(np.arange(self.n_poses - cen.shape[1], self.n_poses))
 
     def set_inflation(self, poses: np.ndarray, inflation: np.ndarray) -> None:
@@ -229,7 +229,7 @@ class Stencil:
         rho = (np.asarray(self.radii)[:, None] + self.clearance + infl) / self.voxel_size
         rho = np.where(self.rho[:, poses] < 0, -1.0, rho)  # an absent sphere stays absent
         self.rho[:, poses] = rho
-        self.threshold[:, poses] = _rho_threshold(rho, self.q)
+        self._probe.pop("threshold", None)  # rho changed in place
         self.edits.append(poses.copy())
         for s in range(self.n_spheres):
             for p in poses.tolist():
@@ -255,20 +255,43 @@ class Stencil:
     def copy(self) -> Stencil:
         """An independent copy (the loop refines the motion on its own copy)."""
         import dataclasses
-        return dataclasses.replace(self, centre=self.centre.copy(), centre_voxel=self.centre_voxel.copy(),
-                                   subcell=self.subcell.copy(), threshold=self.threshold.copy(),
-                                   rho=self.rho.copy(), exact=dict(self.exact),
+        return dataclasses.replace(self, centre=self.centre.copy(), rho=self.rho.copy(), exact=dict(self.exact),
                                    edits=list(self.edits), derived=None)
 
     # ------------------------------------------------------------ queries
 
     @property
     def n_poses(self) -> int:
-        return self.centre_voxel.shape[1]
+        return self.centre.shape[1]
 
     @property
     def n_spheres(self) -> int:
-        return self.centre_voxel.shape[0]
+        return self.centre.shape[0]
+
+    @property
+    def centre_voxel(self) -> np.ndarray:
+        """(S, P, 3) int, Max-res voxel of each sphere centre, clamped to -(R+1)..M+R (a centre farther out
+        touches no voxel of the grid either way)."""
+        return self._probe_rows("centre_voxel", lambda: _centre_voxel(self.centre, self.probe_reach, self.max_res))
+
+    @property
+    def subcell(self) -> np.ndarray:
+        """(S, P, 3) int in 0..Q-1: each centre's sub-voxel cell."""
+        return self._probe_rows("subcell", lambda: _subcell(self.centre, self.q))
+
+    @property
+    def threshold(self) -> np.ndarray:
+        """(S, P) int, the largest allowed sum of squared gaps per row."""
+        return self._probe_rows("threshold", lambda: _rho_threshold(self.rho, self.q))
+
+    def _probe_rows(self, name: str, make: Callable[[], np.ndarray]) -> np.ndarray:
+        """The probe rows ``name``, made from the current centre and rho arrays (again when either was replaced;
+        the methods that change them in place drop what they change)."""
+        kept = self._probe.get(name)
+        if kept is None or kept[0] is not self.centre or kept[1] is not self.rho or kept[2] != self.probe_reach:
+            kept = (self.centre, self.rho, self.probe_reach, make())
+            self._probe[name] = kept
+        return kept[3]
 
     def offsets(self) -> np.ndarray:
         """(K, 3) int: every probe offset -R..R per axis (K = (2R+1)^3), x slowest."""
