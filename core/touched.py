@@ -202,9 +202,10 @@ class TouchedRows:
         self._abstraction: Any = None
         self._serial = -1
         self._out: Any = None   # ((stencil serial, its edits, the abstraction's log), the lists) of the last call
-        # the pairs (row sphere, row pose, leaf corner, leaf side), one entry each
+        # the pairs (row sphere, row pose, leaf corner, leaf side, entry voxel), one entry each; the entry voxel
+        # follows from the row's centre, which never changes while the row is held (edited rows come anew)
         self._sph = self._pose = self._size = np.zeros(0, dtype=np.int64)
-        self._lo = np.zeros((0, 3), dtype=np.int64)
+        self._lo = self._vox = np.zeros((0, 3), dtype=np.int64)
 
     def rows(self, stencil: Stencil, abstraction: Abstraction
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -241,17 +242,13 @@ class TouchedRows:
         updated list is the same as a fresh one. The pairs are kept in that order: the next sort mostly
         merges the few pairs added since."""
         order = _canonical_order(self._pose, self._sph, self._size, self._lo, stencil)
-        self._sph, self._pose, self._lo, self._size = self._sph[order], self._pose[order], self._lo[order], \
-            self._size[order]
-        sph, pose, lo, size = self._sph, self._pose, self._lo, self._size
+        if np.any(order[1:] < order[:-1]):  # else in order already
+            self._sph, self._pose, self._lo, self._size, self._vox = (
+                self._sph[order], self._pose[order], self._lo[order], self._size[order], self._vox[order])
         P = stencil.n_poses
-        count = np.bincount(pose, minlength=P).astype(np.int64)
+        count = np.bincount(self._pose, minlength=P).astype(np.int64)
         first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
-        # the leaf's voxel nearest the centre holds the leaf's point nearest it, so the sphere touches that voxel
-        c = stencil.centre[sph, pose]
-        near = np.clip(c, lo, lo + size[:, None])
-        vox = np.clip(np.floor(near).astype(np.int64), lo, lo + size[:, None] - 1)
-        return first, count, vox, sph.astype(np.int64)
+        return first, count, self._vox, self._sph.astype(np.int64)
 
     # ------------------------------------------------------------ from scratch
 
@@ -266,6 +263,7 @@ class TouchedRows:
         P = stencil.n_poses
         self._sph, self._pose = r // P, r % P
         self._lo, self._size = self._leaf_lo[l_], self._leaf_size[l_]
+        self._vox = _entry_voxel(c[r], self._lo, self._size)
 
     # ------------------------------------------------------------ updates
 
@@ -285,7 +283,8 @@ class TouchedRows:
         # the same batch, at the next resolution), so the held pairs are copied once, at the end
         drop = np.zeros(len(self._sph), dtype=bool)
         add: list[np.ndarray] = [np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                                 np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)]
+                                 np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64),
+                                 np.zeros((0, 3), dtype=np.int64)]
         for r in sorted({leaf.res for leaf in new}):
             s = m // r
             in_set = _split_now(a, r, self._leaf_lo, self._leaf_size)
@@ -314,9 +313,10 @@ class TouchedRows:
             gap = np.maximum(0.0, np.maximum(lo - c, c - (lo + s // 2)))
             ok = np.einsum("nk,nk->n", gap, gap) <= lim
             keep = ~hit_new
+            size = np.full(int(ok.sum()), s // 2, dtype=np.int64)
             add = [np.concatenate([add[0][keep], sph[ok]]), np.concatenate([add[1][keep], pose[ok]]),
-                   np.concatenate([add[2][keep], lo[ok]]),
-                   np.concatenate([add[3][keep], np.full(int(ok.sum()), s // 2, dtype=np.int64)])]
+                   np.concatenate([add[2][keep], lo[ok]]), np.concatenate([add[3][keep], size]),
+                   np.concatenate([add[4][keep], _entry_voxel(c[ok], lo[ok], size)])]
         if drop.any() or len(add[0]):
             self._replace(drop, *add)
 
@@ -336,7 +336,7 @@ class TouchedRows:
             return
         self._drop(np.isin(self._pose, poses))
         r, l_ = touching_pairs(c, lim, self._leaf_lo, self._leaf_size)
-        self._add(sph[r], pose[r], self._leaf_lo[l_], self._leaf_size[l_])
+        self._add(sph[r], pose[r], self._leaf_lo[l_], self._leaf_size[l_], c[r])
 
     def _follow_spheres(self, stencil: Stencil, a: Abstraction) -> None:
         """Move to ``stencil``, made by ``Stencil.with_spheres`` from the one held (which may be gone): a kept
@@ -362,27 +362,38 @@ class TouchedRows:
                 self._fresh(stencil, a)
                 return
             r, l_ = touching_pairs(c, lim, self._leaf_lo, self._leaf_size)
-            self._add(sph[r], pose[r], self._leaf_lo[l_], self._leaf_size[l_])
+            self._add(sph[r], pose[r], self._leaf_lo[l_], self._leaf_size[l_], c[r])
         self._follow_edits(stencil, a)
 
     def _drop(self, mask: np.ndarray) -> None:
         keep = ~mask
-        self._sph, self._pose, self._lo, self._size = (self._sph[keep], self._pose[keep], self._lo[keep],
-                                                       self._size[keep])
+        self._sph, self._pose, self._lo, self._size, self._vox = (self._sph[keep], self._pose[keep], self._lo[keep],
+                                                                  self._size[keep], self._vox[keep])
 
-    def _replace(self, gone: np.ndarray, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray, size: np.ndarray) -> None:
-        """_drop(gone) then _add(...), copying the pairs once."""
+    def _replace(self, gone: np.ndarray, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray, size: np.ndarray,
+                 vox: np.ndarray) -> None:
+        """_drop(gone) then adding the pairs (sph, pose, lo, size, entry voxel), copying the pairs once."""
         keep = ~gone
         self._sph = np.concatenate([self._sph[keep], sph])
         self._pose = np.concatenate([self._pose[keep], pose])
         self._lo = np.concatenate([self._lo[keep], lo])
         self._size = np.concatenate([self._size[keep], size])
+        self._vox = np.concatenate([self._vox[keep], vox])
 
-    def _add(self, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray, size: np.ndarray) -> None:
+    def _add(self, sph: np.ndarray, pose: np.ndarray, lo: np.ndarray, size: np.ndarray, centre: np.ndarray) -> None:
+        """Add the pairs of rows (sph, pose) at ``centre`` (n, 3) and leaves (lo, size)."""
         self._sph = np.concatenate([self._sph, sph])
         self._pose = np.concatenate([self._pose, pose])
         self._lo = np.concatenate([self._lo, lo])
         self._size = np.concatenate([self._size, size])
+        self._vox = np.concatenate([self._vox, _entry_voxel(centre, lo, size)])
+
+
+def _entry_voxel(centre: np.ndarray, lo: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """(n, 3) int: the voxel of each leaf (corner lo (n, 3), side (n,)) nearest each centre (n, 3): it holds the
+    leaf's point nearest the centre, so a sphere that touches the leaf touches that voxel."""
+    near = np.clip(centre, lo, lo + size[:, None])
+    return np.clip(np.floor(near).astype(np.int64), lo, lo + size[:, None] - 1)
 
 
 def _split_now(a: Abstraction, r: int, lo: np.ndarray, size: np.ndarray) -> np.ndarray:
