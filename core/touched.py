@@ -303,20 +303,25 @@ class TouchedRows:
             sph = np.concatenate([self._sph[hit], add[0][hit_new]])
             pose = np.concatenate([self._pose[hit], add[1][hit_new]])
             parent = np.concatenate([self._lo[hit], add[2][hit_new]]) // s
-            # each row that touched a split leaf against that leaf's 8 children: SOLID and within reach
-            sph, pose = np.repeat(sph, 8), np.repeat(pose, 8)
-            cell = (parent[:, None, :] * 2 + kids[None]).reshape(-1, 3)
-            solid = a.pyramid[2 * r][cell[:, 0], cell[:, 1], cell[:, 2]]
-            sph, pose, cell = sph[solid], pose[solid], cell[solid]
-            lo = cell * (s // 2)
+            # each row that touched a split leaf against that leaf's 8 children: within reach and SOLID. Per
+            # axis a child's gap is one of the two halves' (n, 3, 2), so the centres are read once per parent
+            h = s // 2
             c, lim = st.centre[sph, pose], exact_limit(st.rho[sph, pose])
-            gap = np.maximum(0.0, np.maximum(lo - c, c - (lo + s // 2)))
-            ok = np.einsum("nk,nk->n", gap, gap) <= lim
+            first = parent * 2                                                  # (n, 3) the children at bit 0
+            half = np.empty((len(c), 3, 2))
+            for b in (0, 1):
+                lo_b = (first + b) * h
+                half[:, :, b] = np.maximum(0.0, np.maximum(lo_b - c, c - (lo_b + h)))
+            gap = half[:, np.arange(3)[None, :], kids]                         # (n, 8, 3) by child
+            near, kid = np.nonzero(np.einsum("njk,njk->nj", gap, gap) <= lim[:, None])
+            cell = first[near] + kids[kid]
+            solid = a.pyramid[2 * r][cell[:, 0], cell[:, 1], cell[:, 2]]
+            near, lo = near[solid], cell[solid] * h
             keep = ~hit_new
-            size = np.full(int(ok.sum()), s // 2, dtype=np.int64)
-            add = [np.concatenate([add[0][keep], sph[ok]]), np.concatenate([add[1][keep], pose[ok]]),
-                   np.concatenate([add[2][keep], lo[ok]]), np.concatenate([add[3][keep], size]),
-                   np.concatenate([add[4][keep], _entry_voxel(c[ok], lo[ok], size)])]
+            size = np.full(len(near), h, dtype=np.int64)
+            add = [np.concatenate([add[0][keep], sph[near]]), np.concatenate([add[1][keep], pose[near]]),
+                   np.concatenate([add[2][keep], lo]), np.concatenate([add[3][keep], size]),
+                   np.concatenate([add[4][keep], _entry_voxel(c[near], lo, size)])]
         if drop.any() or len(add[0]):
             self._replace(drop, *add)
 
