@@ -22,6 +22,8 @@ from .geometry import Stencil, exact_limit
 
 #: (rows x candidate leaves) tested in one vectorised pass: bounds the temporaries (3 floats each)
 PAIR_BUDGET = 1 << 21
+#: touching_pairs: rows per run (one bounding box), and runs meeting more leaves than LEAVES_PER_RUN go by SUBRUN
+RUN, SUBRUN, LEAVES_PER_RUN = 1024, 64, 16
 
 
 def solid_leaves_in(abstraction: Abstraction, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -71,32 +73,46 @@ def _box(lo: np.ndarray, hi: np.ndarray) -> tuple[slice, slice, slice]:
 def touching_pairs(centre: np.ndarray, lim: np.ndarray, leaf_lo: np.ndarray,
                    leaf_size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Which rows touch which leaves: centre (n, 3) float voxel units, lim (n,) squared reach (voxel units^2,
-    negative: touches nothing), leaves (L, 3) corners and (L,) sides -> (row (k,), leaf (k,)) indices.
+    negative: touches nothing), leaves (L, 3) corners and (L,) sides -> (row (k,), leaf (k,)) indices, by row,
+    each row's leaves in increasing index.
 
     Rows come in motion order, so a run of them is close together: each run is tested only against the leaves
-    its bounding box meets."""
+    its bounding box meets, and a run with many such leaves in shorter runs against theirs."""
     rows_hit, leaf_hit = [], []
     if not len(leaf_lo) or not len(centre):
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    reach = np.sqrt(np.maximum(lim, 0.0))
+    reach = np.sqrt(np.maximum(lim, 0.0))[:, None]
     leaf_hi = leaf_lo + leaf_size[:, None]
-    a = 0
-    while a < len(centre):
-        n = 512
-        cc, ll, rr = centre[a:a + n], lim[a:a + n], reach[a:a + n]
-        box_lo, box_hi = (cc - rr[:, None]).min(axis=0), (cc + rr[:, None]).max(axis=0)
-        cand = np.flatnonzero(np.all((leaf_lo <= box_hi) & (leaf_hi >= box_lo), axis=1))
-        if len(cand) * len(cc) > PAIR_BUDGET and len(cc) > 1:
-            n = max(1, PAIR_BUDGET // max(1, len(cand)))
-            cc, ll = cc[:n], ll[:n]
-        if len(cand):
-            clo, chi = leaf_lo[cand], leaf_hi[cand]
+    box_lo, box_hi, there = centre - reach, centre + reach, lim >= 0   # absent rows widen no box
+
+    def meeting(a: int, b: int, cand: np.ndarray) -> np.ndarray:
+        """The leaves among ``cand`` that the box of the rows a..b-1 meets."""
+        t = there[a:b]
+        if not t.any():
+            return cand[:0]
+        lo, hi = box_lo[a:b][t].min(axis=0), box_hi[a:b][t].max(axis=0)
+        return cand[np.all((leaf_lo[cand] <= hi) & (leaf_hi[cand] >= lo), axis=1)]
+
+    def test(a: int, b: int, cand: np.ndarray) -> None:
+        for a2 in range(a, b, max(1, PAIR_BUDGET // len(cand))):  # the temporaries stay within the budget
+            b2 = min(b, a2 + max(1, PAIR_BUDGET // len(cand)))
+            cc, clo, chi = centre[a2:b2], leaf_lo[cand], leaf_hi[cand]
             gap = np.maximum(0.0, np.maximum(clo[None] - cc[:, None], cc[:, None] - chi[None]))  # (n, L, 3)
-            ok = np.einsum("nlk,nlk->nl", gap, gap) <= ll[:, None]
-            r, l_ = np.nonzero(ok)
-            rows_hit.append(r + a)
+            r, l_ = np.nonzero(np.einsum("nlk,nlk->nl", gap, gap) <= lim[a2:b2, None])
+            rows_hit.append(r + a2)
             leaf_hit.append(cand[l_])
-        a += len(cc)
+
+    every = np.arange(len(leaf_lo))
+    for a in range(0, len(centre), RUN):
+        b = min(a + RUN, len(centre))
+        cand = meeting(a, b, every)
+        if len(cand) > LEAVES_PER_RUN and b - a > SUBRUN:
+            for a2 in range(a, b, SUBRUN):
+                sub = meeting(a2, min(a2 + SUBRUN, b), cand)
+                if len(sub):
+                    test(a2, min(a2 + SUBRUN, b), sub)
+        elif len(cand):
+            test(a, b, cand)
     if not rows_hit:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     return np.concatenate(rows_hit).astype(np.int64), np.concatenate(leaf_hit).astype(np.int64)
