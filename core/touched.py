@@ -97,8 +97,9 @@ def touching_pairs(centre: np.ndarray, lim: np.ndarray, leaf_lo: np.ndarray,
         for a2 in range(a, b, max(1, PAIR_BUDGET // len(cand))):  # the temporaries stay within the budget
             b2 = min(b, a2 + max(1, PAIR_BUDGET // len(cand)))
             cc, clo, chi = centre[a2:b2], leaf_lo[cand], leaf_hi[cand]
-            gap = np.maximum(0.0, np.maximum(clo[None] - cc[:, None], cc[:, None] - chi[None]))  # (n, L, 3)
-            r, l_ = np.nonzero(np.einsum("nlk,nlk->nl", gap, gap) <= lim[a2:b2, None])
+            g = [np.maximum(0.0, np.maximum(clo[None, :, k] - cc[:, k, None], cc[:, k, None] - chi[None, :, k]))
+                 for k in range(3)]                                                       # (n, L) per axis
+            r, l_ = np.nonzero(_dist2(g[0] * g[0], g[1] * g[1], g[2] * g[2]) <= lim[a2:b2, None])
             rows_hit.append(r + a2)
             leaf_hit.append(cand[l_])
 
@@ -261,6 +262,12 @@ class TouchedRows:
         if np.any(order[1:] < order[:-1]):  # else in order already
             self._sph, self._pose, self._lo, self._size, self._vox = (
                 self._sph[order], self._pose[order], self._lo[order], self._size[order], self._vox[order])
+        todo = np.flatnonzero(self._vox[:, 0] < 0)  # pairs added since (many splits drop them again first)
+        if len(todo):
+            vox = self._vox.copy()  # the lists given out before stay as they were
+            vox[todo] = _entry_voxel(stencil.centre[self._sph[todo], self._pose[todo]], self._lo[todo],
+                                     self._size[todo])
+            self._vox = vox
         P = stencil.n_poses
         count = np.bincount(self._pose, minlength=P).astype(np.int64)
         first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
@@ -328,16 +335,19 @@ class TouchedRows:
             for b in (0, 1):
                 lo_b = (first + b) * h
                 half[:, :, b] = np.maximum(0.0, np.maximum(lo_b - c, c - (lo_b + h)))
-            gap = half[:, np.arange(3)[None, :], kids]                         # (n, 8, 3) by child
-            near, kid = np.nonzero(np.einsum("njk,njk->nj", gap, gap) <= lim[:, None])
-            cell = first[near] + kids[kid]
-            solid = a.pyramid[2 * r][cell[:, 0], cell[:, 1], cell[:, 2]]
-            near, lo = near[solid], cell[solid] * h
+            sq = half * half
+            d2 = _dist2(sq[:, 0, :, None, None], sq[:, 1, None, :, None], sq[:, 2, None, None, :])  # (n, 2, 2, 2)
+            near, kid = np.nonzero(d2.reshape(-1, 8) <= lim[:, None])
+            pyr, n2 = a.pyramid[2 * r], 2 * r
+            flat = ((first[:, 0] * n2 + first[:, 1]) * n2 + first[:, 2])[near] + (kids @ [n2 * n2, n2, 1])[kid]
+            solid = pyr.reshape(-1)[flat] if pyr.flags.c_contiguous else pyr[np.unravel_index(flat, pyr.shape)]
+            near, kid = near[solid], kid[solid]
+            lo = (first[near] + kids[kid]) * h
             keep = ~hit_new
             size = np.full(len(near), h, dtype=np.int64)
             add = [np.concatenate([add[0][keep], sph[near]]), np.concatenate([add[1][keep], pose[near]]),
                    np.concatenate([add[2][keep], lo]), np.concatenate([add[3][keep], size]),
-                   np.concatenate([add[4][keep], _entry_voxel(c[near], lo, size)])]
+                   np.concatenate([add[4][keep], _unknown_voxels(len(near))])]
         if drop.any() or len(add[0]):
             self._replace(drop, *add)
 
@@ -410,11 +420,24 @@ class TouchedRows:
         self._vox = np.concatenate([self._vox, _entry_voxel(centre, lo, size)])
 
 
+def _dist2(x2: np.ndarray, y2: np.ndarray, z2: np.ndarray) -> np.ndarray:
+    """The squared distance from its per-axis squares, in one stated order (x + z, then y: what numpy's einsum
+    gives on contiguous (..., 3) data here), so that every test of a row against a leaf, kept or from
+    scratch, is the same float number."""
+    return (x2 + z2) + y2
+
+
 def _entry_voxel(centre: np.ndarray, lo: np.ndarray, size: np.ndarray) -> np.ndarray:
     """(n, 3) int: the voxel of each leaf (corner lo (n, 3), side (n,)) nearest each centre (n, 3): it holds the
     leaf's point nearest the centre, so a sphere that touches the leaf touches that voxel."""
-    near = np.clip(centre, lo, lo + size[:, None])
-    return np.clip(np.floor(near).astype(np.int64), lo, lo + size[:, None] - 1)
+    hi = lo + size[:, None]
+    near = np.minimum(np.maximum(centre, lo), hi)
+    return np.minimum(np.maximum(np.floor(near).astype(np.int64), lo), hi - 1)
+
+
+def _unknown_voxels(n: int) -> np.ndarray:
+    """(n, 3) entry voxels not computed yet (-1: a voxel index is never negative); _assemble fills them."""
+    return np.full((n, 3), -1, dtype=np.int64)
 
 
 def _split_now(a: Abstraction, r: int, lo: np.ndarray, size: np.ndarray) -> np.ndarray:
