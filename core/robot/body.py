@@ -141,6 +141,8 @@ class ArmBody(Body):
         return self.refine_spheres([s]) == 1
 
     def _index(self) -> None:
+        # step_contact's results for this cover (the loop confirms the same steps again between refinements)
+        self._contacts: dict[tuple, tuple[np.ndarray, tuple[float, dict] | None]] = {}
         for p in self.parts:
             p.centres, p.radii = p.cover(self.padding)
         self.sphere_part = np.concatenate([np.full(len(p.cells), i) for i, p in enumerate(self.parts)]).astype(int)
@@ -424,8 +426,24 @@ class ArmBody(Body):
         Conservative advancement: at t, each part's exact margin m_p (from the witness distance) and its
         motion bound b_p over the whole step (every point of the padded shape travels at most b_p dt over dt)
         allow t to advance by min_p m_p / b_p without a contact. Parts whose cover stays farther than their
-        remaining motion are dropped. At most MAX_CONTACT_NODES evaluations (then None: not shown)."""
+        remaining motion are dropped. At most MAX_CONTACT_NODES evaluations (then None: not shown). The same
+        step on the same cover and grid is searched once (a pure function of them)."""
         ca, cb = np.asarray(ca, float), np.asarray(cb, float)
+        key = (ca.tobytes(), cb.tobytes(), float(clearance), id(occupancy), np.asarray(translate, float).tobytes(),
+               float(voxel_size), None if parts is None else tuple(parts))
+        kept = self._contacts.get(key)
+        if kept is None or kept[0] is not occupancy:
+            kept = (occupancy, self._step_contact(ca, cb, clearance, occupancy, translate, voxel_size, parts))
+            self._contacts[key] = kept
+        found = kept[1]
+        if found is None:
+            return None
+        hit = dict(found[1])
+        hit["point"] = None if hit["point"] is None else np.array(hit["point"])  # the caller's own
+        return found[0], hit
+
+    def _step_contact(self, ca: np.ndarray, cb: np.ndarray, clearance: float, occupancy: np.ndarray,
+                      translate: np.ndarray, voxel_size: float, parts: list[int] | None) -> tuple[float, dict] | None:
         dq = np.abs(cb - ca)
         bound = self.part_coeff @ dq                                              # (P,)
         args = (clearance, occupancy, translate, voxel_size)
