@@ -1,7 +1,7 @@
 """Bench: a generated behaviour tree of issue 12's size (50 nodes, 20 motions) compiled and verified.
 
     python bench/bench_behaviour.py [--seeds 3] [--backends explicit,nusmv] [--max 128] [--base 4] [--timeout 300]
-                                    [--minimize both|yes|no]
+                                    [--minimize both|yes|no] [--blackboard]
 
 Each seed's tree is a root Sequence of five skills built from templates (Fallbacks over "any" conditions,
 a ReactiveSequence that can halt its motion, IfThenElse, RetryUntilSuccessful, Timeout), its 20 motions going to
@@ -10,8 +10,11 @@ z 1.0-1.4 m, the region safe.toml proves empty), so the expected verdict is SAFE
 moves one target to 4.25 cm above the middle tray's rim (its top is at z = 0.80 m), so the 4 cm gripper passes
 2.5 mm above it there (SAFE, after voxel refinement); "collide" moves it onto the tray's floor (0.80, 0.70, 0.78),
 so that only the branches reaching it collide (UNSAFE). Each tree is compiled as it is and minimized (compile_behaviour(minimize=True), the bisimulation
-quotient). Prints a table (states, compile seconds, verdict, check seconds) and writes
-bench/results/behaviour.csv (with the 1-minute load average per row: the cores are shared). Not a timed test.
+quotient). ``--blackboard``: the first skill chooses a goal on the blackboard under a condition, moves to it and
+decides on it after the motion (the goal is a model variable; ``variables``, ``enumerated`` columns). Prints a
+table (states, compile seconds, verdict, check seconds) and writes bench/results/behaviour.csv (with
+``--blackboard`` behaviour_blackboard.csv; the 1-minute load average per row: the cores are shared). Not a timed
+test.
 """
 
 from __future__ import annotations
@@ -32,9 +35,10 @@ RESULTS = ROOT / "bench" / "results"
 MOVED = {"safe": None, "near": np.array([0.80, 0.70, 0.8425]), "collide": np.array([0.80, 0.70, 0.78])}
 
 
-def generated_tree(seed: int, variant: str = "safe"):
+def generated_tree(seed: int, variant: str = "safe", blackboard: bool = False):
     """(root BtNode with 50 nodes of which 20 are MoveL, targets {name: (3,)}): the bench's tree; ``variant``
-    (a key of :data:`MOVED`) moves target t7."""
+    (a key of :data:`MOVED`) moves target t7. ``blackboard``: the first skill is :func:`t4`'s, which chooses a
+    goal on the blackboard and decides on it a motion later (52 nodes)."""
     from voxcegar.core.behaviour.tree import BtNode
     rng = np.random.default_rng(seed)
     targets = {"home": np.array([1.2, 0.4, 1.4])}
@@ -65,7 +69,16 @@ def generated_tree(seed: int, variant: str = "safe"):
         return N("Sequence", move(), N("ForceSuccess", move()), N("Timeout", move(), msec="500"),
                  N("Fallback", cond(), move()))
 
+    def t4():   # 12 nodes, 4 motions: a goal chosen by a condition, moved to, and decided on after the motion
+        a, b = (f"t{int(k)}" for k in rng.choice(8, size=2, replace=False))
+        return N("Sequence", N("Fallback", N("Sequence", cond(), N("Script", code=f"goal := '{a}'")),
+                               N("Script", code=f"goal := '{b}'")),
+                 N("MoveL", target="{goal}"), move(),
+                 N("IfThenElse", N("ScriptCondition", code=f"goal == '{a}'"), move(), move()))
+
     skills = [t1() if rng.random() < 0.5 else t2() for _ in range(4)] + [t3()]
+    if blackboard:
+        skills[0] = t4()
     root = N("Sequence", *skills)
 
     def name(n, prefix, siblings):   # the front end's paths: a [i] suffix where siblings share a name
@@ -99,6 +112,8 @@ def main() -> int:
     ap.add_argument("--base", type=int, default=4)
     ap.add_argument("--timeout", type=float, default=300.0)
     ap.add_argument("--minimize", choices=["both", "yes", "no"], default="both")
+    ap.add_argument("--blackboard", action="store_true",
+                    help="trees whose first skill keeps a goal on the blackboard (a model variable)")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT / "bench"))
     from _common import table
@@ -116,7 +131,7 @@ def main() -> int:
     minimize = {"both": (False, True), "yes": (True,), "no": (False,)}[args.minimize]
     runs = [(seed, v, m) for seed in range(args.seeds) for v in MOVED for m in minimize]
     for seed, variant, mini in runs:
-        tree, targets = generated_tree(seed, variant)
+        tree, targets = generated_tree(seed, variant, args.blackboard)
         n_nodes = sum(1 for _ in tree.walk())
         n_moves = sum(1 for n in tree.walk() if n.kind == "MoveL")
         spec = BehaviourSpec(tree, {"MoveL": MotionType("target", "linear")},
@@ -134,6 +149,8 @@ def main() -> int:
             ok, why = cls.availability()
             row = {"seed": seed, "variant": variant, "minimized": mini, "nodes": n_nodes,
                    "motions": n_moves, "states": cb.n_states, "positions": distinct,
+                   "variables": ";".join(f"{n}:{len(v)}" for n, v in cb.entries.values()),
+                   "enumerated": ";".join(cb.enumerated),
                    "edges": sum(len(s) for s in cb.graph.successors), "compile_s": round(compile_s, 2),
                    "prepare_s": round(prepare_s, 2), "backend": name, "max": args.max, "base": args.base}
             if not ok:
@@ -147,18 +164,20 @@ def main() -> int:
                         "loop_s": round(time.perf_counter() - t2, 2), "load": round(os.getloadavg()[0], 1),
                         "note": out.reason or ""})
             if out.counterexample is not None:
-                ev = cb.behaviour_of([s["pose"] for s in out.counterexample.steps])
+                ev = cb.behaviour_of([s["pose"] for s in out.counterexample.steps], out.counterexample.values)
                 row["note"] = f"run of {out.counterexample.length} poses, {len(ev)} leaf events"
             rows.append(row)
             print(" ".join(f"{k}={v}" for k, v in row.items() if v != ""), flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    fields = ["seed", "variant", "minimized", "nodes", "motions", "states", "positions", "edges", "compile_s", "prepare_s",
+    fields = ["seed", "variant", "minimized", "nodes", "motions", "states", "positions", "variables", "enumerated",
+              "edges", "compile_s", "prepare_s",
               "backend", "max", "base", "verdict", "checks", "check_s", "loop_s", "load", "note"]
-    with open(RESULTS / "behaviour.csv", "w", newline="") as fh:
+    out_csv = RESULTS / ("behaviour_blackboard.csv" if args.blackboard else "behaviour.csv")
+    with open(out_csv, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
-    print(f"\nCSV: {RESULTS / 'behaviour.csv'}")
+    print(f"\nCSV: {out_csv}")
     print(table(rows, f"behaviour trees of 50 nodes and 20 motions at Max {args.max}, Base {args.base}", fields[:-1]))
     return 0
 

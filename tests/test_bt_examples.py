@@ -65,8 +65,9 @@ def test_collision_clips_the_blue_box_on_the_wait_branch(reports):
     # the retreat started
     ev = c["behaviour"]
     first = next(i for i, e in enumerate(ev) if e["node"] == RETREAT)
+    # (the blackboard's one variable, goal, is set only after the wait: nothing to show yet)
     assert ev[first - 1] == {"node": "PickAndPlace/cycle/wait_for_human/no_human_near/IsHumanNear",
-                             "status": "SUCCESS", "pose": ev[first]["pose"]}
+                             "status": "SUCCESS", "pose": ev[first]["pose"], "blackboard": {}}
     assert k["branch"] == ("Inverter 'no_human_near' failed (IsHumanNear succeeded), so Fallback 'wait_for_human' "
                            "ran MoveL 'retreat' (target=wait_pose)")
     # the pick happened before: the grasp closed the gripper
@@ -114,7 +115,8 @@ def test_interrupted_retreat_same_collision(reports):
     ev = c["behaviour"]
     guard = "PickAndPlace/cycle/wait_for_human/interruptible/retreat_while_near/IsHumanNear"
     moves = [i for i, e in enumerate(ev) if e["node"].endswith("/retreat")]
-    assert moves and all(ev[i - 1] == {"node": guard, "status": "SUCCESS", "pose": ev[i]["pose"]} for i in moves)
+    assert moves and all(ev[i - 1] == {"node": guard, "status": "SUCCESS", "pose": ev[i]["pose"], "blackboard": {}}
+                         for i in moves)
 
 
 def test_interrupted_retreat_places_from_where_it_stopped():
