@@ -141,6 +141,8 @@ def main() -> int:
         cb = compile_behaviour(spec, minimize=mini)
         compile_s = time.perf_counter() - t0
         distinct = len(np.unique(np.round(cb.graph.positions, 9), axis=0))
+        # the explicit product (the values in the tree states) for comparison: as many states or more
+        product = cb.n_states if not cb.entries else compile_behaviour(spec, minimize=mini, symbolic=False).n_states
         t1 = time.perf_counter()
         prob = problem(cb.graph, grid, scenario.radius)
         prepare_s = time.perf_counter() - t1
@@ -150,6 +152,7 @@ def main() -> int:
             row = {"seed": seed, "variant": variant, "minimized": mini, "nodes": n_nodes,
                    "motions": n_moves, "states": cb.n_states, "positions": distinct,
                    "variables": ";".join(f"{n}:{len(v)}" for n, v in cb.entries.values()),
+                   "product_states": product,
                    "enumerated": ";".join(cb.enumerated),
                    "edges": sum(len(s) for s in cb.graph.successors), "compile_s": round(compile_s, 2),
                    "prepare_s": round(prepare_s, 2), "backend": name, "max": args.max, "base": args.base}
@@ -170,6 +173,7 @@ def main() -> int:
             print(" ".join(f"{k}={v}" for k, v in row.items() if v != ""), flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
     fields = ["seed", "variant", "minimized", "nodes", "motions", "states", "positions", "variables", "enumerated",
+              "product_states",
               "edges", "compile_s", "prepare_s",
               "backend", "max", "base", "verdict", "checks", "check_s", "loop_s", "load", "note"]
     out_csv = RESULTS / ("behaviour_blackboard.csv" if args.blackboard else "behaviour.csv")

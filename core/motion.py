@@ -170,12 +170,33 @@ class PoseGraph:
             self.joints = np.concatenate(jnt)
         return new
 
+    def reachable_steps(self, limit: int = 2_000_000) -> set[tuple[int, int]] | None:
+        """The steps (p, q), p != q, some run from the start takes: a search over (pose, variables' values)
+        through ``moves``. None when it would visit more than ``limit`` states (then every step is drawn)."""
+        first = (self.start, tuple(sorted(self.initial.items())))
+        seen, todo, out = {first}, [first], set()
+        while todo:
+            p, vals = todo.pop()
+            for _, q, new in self.moves(p, dict(vals)):
+                if q != p:
+                    out.add((p, q))
+                nxt = (q, tuple(sorted(new.items())))
+                if nxt not in seen:
+                    if len(seen) >= limit:
+                        return None
+                    seen.add(nxt)
+                    todo.append(nxt)
+        return out
+
     def segment_lines(self) -> list[np.ndarray]:
         """Per segment, its steps as a polyline to draw: (k, 3) metres, NaN rows between pieces that do not
         join. A step belongs to its target pose's segment. Built from the edges, so it is right where poses of
-        one segment are not one chain (a behaviour tree's motion starting from many places, refined poses)."""
+        one segment are not one chain (a behaviour tree's motion starting from many places, refined poses);
+        only the steps a run can take (:meth:`reachable_steps`: a tree's graph has poses only values the
+        checker never meets lead to)."""
         by_seg: list[dict[int, list[int]]] = [{} for _ in self.segment_names]
-        for p, q in self.edges():
+        taken = self.reachable_steps()
+        for p, q in self.edges() if taken is None else sorted(taken):
             by_seg[int(self.segment_of[q])].setdefault(p, []).append(q)
         lines = []
         for nxt in by_seg:

@@ -213,3 +213,54 @@ def test_the_flags_value_decides_the_verdict_on_every_backend(tmp_path, backend,
         # the tick that started the motion into the block saw f true
         start = next(e for e in events if e["node"].endswith("into_block"))
         assert start["blackboard"] == {"f": True}
+
+
+def test_the_compiled_graph_does_not_depend_on_string_hashing(tmp_path):
+    """Python salts str hashes per process: sets of entry names must not order the exploration, or the pose ids
+    (and so which of equally short counterexamples a backend reports) would change from run to run."""
+    import os
+    import subprocess
+    import sys
+    code = f"""
+import hashlib, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+import bt_random
+from pathlib import Path
+from voxcegar.core.behaviour.compile import compile_behaviour
+h = hashlib.sha256()
+for seed in range(40):
+    d = Path({str(tmp_path)!r}) / f"{{seed}}-{{sys.argv[1]}}"
+    d.mkdir()
+    try:
+        g = compile_behaviour(bt_random.random_case(seed, depth=4, max_nodes=20).spec(d)).graph
+    except Exception as e:
+        h.update(type(e).__name__.encode())
+        continue
+    h.update(repr((g.successors, sorted(g.guards.items()), sorted(g.updates.items()), g.variables,
+                   g.initial, g.positions.round(9).tolist())).encode())
+print(h.hexdigest())
+"""
+    digests = set()
+    for salt in ("1", "2", "3"):
+        env = {**os.environ, "PYTHONHASHSEED": salt}
+        out = subprocess.run([sys.executable, "-c", code, salt], env=env, capture_output=True, text=True,
+                             timeout=300, check=True)
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1
+
+
+@pytest.mark.parametrize("first, second, after, reached", [("false", "false", "true", False),
+                                                           ("false", "true", "false", True)])
+def test_the_report_draws_only_the_steps_a_run_takes(tmp_path, first, second, after, reached):
+    # the motion into the block is compiled either way; a run takes it only when f is true at the IfThenElse
+    from voxcegar.core.scenario import load_scenario
+    (tmp_path / "task.xml").write_text(GUARDED_XML.format(first=first, second=second, after=after))
+    f = tmp_path / "s.toml"
+    f.write_text(GUARDED_TOML)
+    g = load_scenario(f).behaviour.graph
+    into = next(i for i, n in enumerate(g.segment_names) if "into_block" in n)
+    steps = g.reachable_steps()
+    assert steps is not None and steps <= set(g.edges())
+    assert any(g.segment_of[q] == into for _, q in g.edges())
+    assert any(g.segment_of[q] == into for _, q in steps) is reached
+    assert (len(g.segment_lines()[into]) > 0) is reached

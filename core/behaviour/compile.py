@@ -260,7 +260,7 @@ def _explore_with(cc: Ticker, spec: BehaviourSpec, max_states: int, concrete: fr
             elif test not in got[1]:
                 got[1].append(test)
         lts.trans[u] = [dataclasses.replace(e, guard=_simplify(tests, domains)) for e, tests in groups.values()]
-        for name in grown:   # the states that read an entry see its new value
+        for name in sorted(grown):   # the states that read an entry see its new value (in a fixed order)
             for r in readers.get(name, ()):
                 if r not in queued:
                     frontier.append(r)
@@ -294,8 +294,8 @@ def _simplify(tests: list[tuple[_Test, ...]], domains: dict[str, list[_Val]]) ->
     changed = True
     while changed:
         changed = False
-        for a in sorted(alts, key=len, reverse=True):
-            for x, val in a:
+        for a in sorted(alts, key=lambda a: (-len(a), sorted(a))):   # a fixed order: the same model text
+            for x, val in sorted(a):
                 rest = a - {(x, val)}
                 group = {rest | {(x, w)} for w in domains[x]}
                 if group <= alts:
