@@ -288,26 +288,33 @@ def _ticks(cc: Ticker, st: tuple, mem: tuple, present: frozenset[str], values: M
 
 
 def _simplify(tests: list[tuple[_Test, ...]], domains: dict[str, list[_Val]]) -> _Guard:
-    """The alternatives ``tests`` with an entry dropped wherever they list all its values and agree otherwise,
-    and those implied by another dropped; None when one alternative is empty (always)."""
+    """The alternatives ``tests`` with an entry dropped wherever they list all its values and agree otherwise
+    (pass after pass, one entry at a time, until none drops), then those implied by another dropped; None when
+    one alternative is empty (always)."""
     alts = {frozenset(t) for t in tests}
     changed = True
     while changed:
         changed = False
-        for a in sorted(alts, key=lambda a: (-len(a), sorted(a))):   # a fixed order: the same model text
-            for x, val in sorted(a):
-                rest = a - {(x, val)}
-                group = {rest | {(x, w)} for w in domains[x]}
-                if group <= alts:
-                    alts = (alts - group) | {rest}
+        for x in sorted({x for a in alts for x, _ in a}):
+            groups: dict[frozenset, set[_Val]] = {}
+            for a in alts:
+                val = next((v for y, v in a if y == x), None)
+                if val is not None:
+                    groups.setdefault(a - {(x, val)}, set()).add(val)
+            for rest, vals in groups.items():   # disjoint groups: the order they merge in does not matter
+                if len(vals) == len(domains[x]):
+                    alts -= {rest | {(x, v)} for v in vals}
+                    alts.add(rest)
                     changed = True
-                    break
-            if changed:
-                break
-    alts = {a for a in alts if not any(b < a for b in alts)}
     if frozenset() in alts:
         return None
+    if len(alts) <= ABSORB_MAX:   # quadratic; the guard means the same without it
+        alts = {a for a in alts if not any(b < a for b in alts)}
     return tuple(sorted(tuple(sorted(a)) for a in alts))
+
+
+#: guards with more alternatives are left without dropping the implied ones
+ABSORB_MAX = 512
 
 
 def _quotient(lts: _Lts) -> _Lts:
