@@ -113,6 +113,7 @@ def default_encoding(scenario: Any, backend_cls: Any) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    keep_freed_memory()  # large numpy temporaries reuse the heap's pages (core/heap.py): speed only
     try:
         parser = _parser()
     except Exception as exc:  # a broken plugin must not give a traceback either
@@ -144,6 +145,7 @@ def _classify(exc: Exception) -> tuple[int, str]:
 
 
 from .errors import InputError as _InputError  # noqa: E402  (bad arguments: exit 3)
+from .heap import keep_freed_memory  # noqa: E402
 
 
 def _console(quiet: bool, stderr: bool = False) -> Any:
