@@ -259,19 +259,21 @@ class TouchedRows:
         updated list is the same as a fresh one. The pairs are kept in that order: the next sort mostly
         merges the few pairs added since."""
         order = _canonical_order(self._pose, self._sph, self._size, self._lo, stencil)
-        if np.any(order[1:] < order[:-1]):  # else in order already
+        fresh = bool(np.any(order[1:] < order[:-1]))  # else in order already
+        if fresh:  # new arrays: the lists given out before stay as they were
             self._sph, self._pose, self._lo, self._size, self._vox = (
                 self._sph[order], self._pose[order], self._lo[order], self._size[order], self._vox[order])
         todo = np.flatnonzero(self._vox[:, 0] < 0)  # pairs added since (many splits drop them again first)
         if len(todo):
-            vox = self._vox.copy()  # the lists given out before stay as they were
+            vox = self._vox if fresh else self._vox.copy()  # never write into lists given out
             vox[todo] = _entry_voxel(stencil.centre[self._sph[todo], self._pose[todo]], self._lo[todo],
                                      self._size[todo])
             self._vox = vox
         P = stencil.n_poses
-        count = np.bincount(self._pose, minlength=P).astype(np.int64)
-        first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
-        return first, count, self._vox, self._sph.astype(np.int64)
+        count = np.bincount(self._pose, minlength=P).astype(np.int64, copy=False)
+        first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64, copy=False)
+        # the held arrays are only ever replaced, never written in place (but for vox, copied above)
+        return first, count, self._vox, self._sph.astype(np.int64, copy=False)
 
     # ------------------------------------------------------------ from scratch
 
