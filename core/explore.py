@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ModelError
-from .model import Expr, Model, evaluate, reads
+from .model import Expr, Model, Var, children, evaluate, reads
 
 # state spaces up to this size keep a visited bitmap; larger ones a set of keys
 BITMAP_STATES = 1 << 28
@@ -27,6 +27,10 @@ BITMAP_STATES = 1 << 28
 WHOLE_GRAPH_TRANSITIONS = 1 << 23
 # ... searched in Python below this many (importing scipy costs 0.25 s)
 WHOLE_GRAPH_SCIPY = 1 << 14
+# ... and only while those transitions times the expression nodes their next values evaluate stay below this
+# (element operations of the vectorised pass): a behaviour tree's guarded step choice is a case with a branch
+# per step, over every state, reachable or not, so the one pass can cost far more than the layers would
+WHOLE_GRAPH_WORK = 1 << 31
 
 
 def domain_values(t: Any) -> np.ndarray:
@@ -177,6 +181,22 @@ def successors_ordered(model: Model, space: StateSpace, keys: np.ndarray, grid: 
     return np.concatenate(succ), np.concatenate(par), np.concatenate(inp), np.concatenate(com), esc
 
 
+def next_work(model: Model) -> int:
+    """Expression nodes evaluated for the next values (the next options and the defines they read, each once):
+    what one state's transitions cost the reference evaluator, per element."""
+    seen: set[str] = set()
+    stack: list[Expr] = [o for v in model.next for o in model.next[v]]
+    count = 0
+    while stack:
+        x = stack.pop()
+        count += 1
+        if isinstance(x, Var) and x.name in model.defines and x.name not in seen:
+            seen.add(x.name)
+            stack.append(model.defines[x.name])
+        stack.extend(children(x))
+    return count
+
+
 def _bfs_depths(n: int, par: np.ndarray, succ: np.ndarray, init: np.ndarray) -> np.ndarray:
     """(n,) float: the least number of transitions (par[i] -> succ[i]) from ``init`` to each state, inf where
     none leads (what scipy's unweighted dijkstra gives, for small graphs without importing it)."""
@@ -224,7 +244,8 @@ class Exploration:
         self._whole = False
         self._sizes: np.ndarray | None = None
         combos = int(np.prod([len(model.next[v]) for v in space.names])) if space.names else 1
-        if space.total * grid.size * combos <= WHOLE_GRAPH_TRANSITIONS:
+        transitions = space.total * grid.size * combos
+        if transitions <= WHOLE_GRAPH_TRANSITIONS and transitions * next_work(model) <= WHOLE_GRAPH_WORK:
             self._whole_graph()
 
     def _whole_graph(self) -> None:
