@@ -526,7 +526,7 @@ def _behaviour(c: _Checker, value: Any, segments: list[Segment]) -> tuple[str, d
     if value is _MISSING:
         return names[0], default_next
     if isinstance(value, dict):
-        for k in ("main", "motion_failure", "motions", "outcomes"):
+        for k in ("main", "motion_failure", "blackboard", "motions", "outcomes"):
             if k in value:  # a tree's key without the tree
                 raise c.fail(_join("behaviour", k), value[k], "only used with a behaviour tree: add "
                              "behaviour.tree = \"task.xml\"")

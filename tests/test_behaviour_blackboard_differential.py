@@ -153,8 +153,7 @@ def write(tmp_path, xml, cell):
 
 def verify(path, backend, symbolic, timeout=60.0):
     sc = load_scenario(path)
-    if not symbolic:
-        sc.behaviour = compile_behaviour(sc.behaviour_spec, symbolic=False)
+    sc.behaviour = compile_behaviour(sc.behaviour_spec, symbolic=symbolic)
     problem = problem_from(sc, None, source=str(path))
     b = plugins.get_backend(backend)()
     o = run(problem, b, plugins.get_refiner("single")(), plugins.get_encoding(type(b).preferred_encoding)(), 2,
@@ -207,10 +206,25 @@ def test_a_guarded_step_choice_over_many_states_is_searched_by_layers(tmp_path):
     explicit backend evaluated the guarded step choice on every state of pose x variables at once."""
     from voxcegar.core import explore
     path = write(tmp_path, SCENE_141, SCENE_141_CELL)
-    cb = load_scenario(path).behaviour
+    cb = compile_behaviour(load_scenario(path).behaviour_spec, symbolic=True)
     assert cb.n_states > 500 and len(cb.graph.guards) > 3000 and len(cb.graph.variables) == 6
     t0 = time.perf_counter()
     _, o = verify(path, "explicit", True, timeout=50.0)
     assert o.verdict.value == "safe", o.reason
     assert time.perf_counter() - t0 < 50.0
     assert explore.WHOLE_GRAPH_WORK > 0
+
+
+def test_auto_takes_the_product_where_the_variables_model_is_far_bigger(tmp_path):
+    """Scene 141 as the scenario gives it ([behaviour] blackboard = "auto", the default): the variables' model
+    (about 900 tree states, 3,000 guarded steps) against the product's (77 states): the product, every entry
+    enumerated, the same verdict as both forced modes."""
+    from voxcegar.core.behaviour import compile as C
+    path = write(tmp_path, SCENE_141, SCENE_141_CELL)
+    sc = load_scenario(path)
+    auto, product = sc.behaviour, compile_behaviour(sc.behaviour_spec, symbolic=False)
+    assert not auto.graph.variables and not auto.graph.guards and len(auto.enumerated) == 6
+    assert auto.n_states == product.n_states
+    assert C.PRODUCT_MIN_SIZE > 1000   # small trees keep their variables whatever the product's size
+    _, o = verify(path, "explicit", None)
+    assert o.verdict.value == "safe", o.reason

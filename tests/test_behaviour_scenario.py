@@ -91,6 +91,10 @@ def test_main_and_motion_failure(tmp_path):
                                                    'motion_failure = "anywhere"')]))
     assert s.behaviour_spec.tree.path == "Other/MoveL"
     assert s.behaviour_spec.motion_failure == "anywhere"
+    assert s.behaviour_spec.blackboard == "auto"
+    e = load_scenario(scenario(tmp_path, replace=[('start = "a"', 'start = "a"\nmain = "Other"\n'
+                                                   'blackboard = "enumerated"')]))
+    assert e.behaviour_spec.blackboard == "enumerated"
 
 
 def test_the_segment_form_is_unchanged(tmp_path):
@@ -109,6 +113,8 @@ def test_the_segment_form_is_unchanged(tmp_path):
     ([('start = "a"', 'start = "a"\nnext = {}')], "behaviour.next = {}", "unknown key"),
     ([('start = "a"', 'start = "a"\nmotion_failure = "sometimes"')], "behaviour.motion_failure = 'sometimes'",
      "must be one of never, anywhere"),
+    ([('start = "a"', 'start = "a"\nblackboard = "symbolic"')], "behaviour.blackboard = 'symbolic'",
+     "must be one of auto, variables, enumerated"),
     ([('path = "linear"', 'path = "curved"')], "behaviour.motions.MoveL.path = 'curved'",
      "must be one of linear, joint"),
     ([('path = "linear"', 'path = "joint"')], "behaviour.motions.MoveL.path = 'joint'", "needs an arm"),

@@ -91,12 +91,13 @@ class CompiledBehaviour:
 
 
 def compile_behaviour(spec: BehaviourSpec, *, max_states: int = MAX_POSES, minimize: bool = False,
-                      symbolic: bool = True) -> CompiledBehaviour:
+                      symbolic: bool | None = None) -> CompiledBehaviour:
     """Every reachable tree state (the memory and status of every node, which entries are set, the pose) of
     ``spec.tree``, one pose graph node each; the entries' values are the graph's variables.
 
-    ``symbolic=False`` enumerates the blackboard's values into the tree states instead (no variables: the
-    explicit product the symbolic form is tested against). ``minimize``: merge states with the same future
+    ``symbolic``: True keeps the entries as variables (where they close: :func:`_explore`), False enumerates
+    their values into the tree states (no variables: the explicit product the variables are tested against),
+    None follows ``spec.blackboard`` ("auto": variables unless the product is a much smaller model). ``minimize``: merge states with the same future
     (same position, and ticks with the same events, guards and updates into merged states: the bisimulation
     quotient, :func:`_quotient`); the executions, the observable of docs/behaviour.md, stay the same, with fewer
     poses to check. BehaviourError (file:line of the node) for: two motions moving in one tick (under a
@@ -107,7 +108,8 @@ def compile_behaviour(spec: BehaviourSpec, *, max_states: int = MAX_POSES, minim
     t0 = time.perf_counter()
     cc = Ticker(spec)
     try:
-        lts = _explore(cc, spec, max_states, symbolic)
+        mode = spec.blackboard if symbolic is None else "variables" if symbolic else "enumerated"
+        lts = _explore(cc, spec, max_states, mode)
     except RecursionError:   # a tick recurses per nesting level and per sibling it moves on to in one tick
         raise BehaviourError(spec.tree.file, spec.tree.line,
                              f"the tree ({len(cc.nodes)} nodes) nests too deeply or has too many children ticked "
@@ -159,24 +161,56 @@ class _Unbounded(Exception):  # noqa: N818 (the compiler's signal to enumerate a
         self.name = name
 
 
-def _explore(cc: Ticker, spec: BehaviourSpec, max_states: int, symbolic: bool) -> _Lts:
+def _explore(cc: Ticker, spec: BehaviourSpec, max_states: int, mode: str) -> _Lts:
     """The tree states, with the entries kept as variables where that stays small. Forking on an entry's values
     reaches tree states no execution reaches (the checker finds them unreachable); where that grows without
     end (a ``_while`` on a flag makes a motion stoppable anywhere, and every stop is a new start: more than
     :data:`SYMBOLIC_STATES` found by forks on one entry) or an entry takes more than :data:`SYMBOLIC_VALUES`
     values (a counter bounded only by a Retry's count in the tree state), that entry is enumerated with the
-    tree state instead, and the exploration restarts."""
+    tree state instead, and the exploration restarts. ``mode`` "auto", last: when the variables' model is
+    large (:data:`PRODUCT_MIN_SIZE`, :func:`_size`) and the explicit product's is :data:`PRODUCT_GAIN` times
+    smaller (a counter stepped by ``x := x + 1`` is a guarded step per value; forks reach many tree states no
+    execution does), every entry is enumerated: the same executions, a smaller model. "enumerated": the
+    product."""
     concrete: set[str] = set()
     while True:
         try:
-            lts = _explore_with(cc, spec, max_states, None if not symbolic else frozenset(concrete))
+            lts = _explore_with(cc, spec, max_states, None if mode == "enumerated" else frozenset(concrete))
             lts.enumerated = sorted(concrete)
-            return lts
+            break
         except _Unbounded as u:
             concrete.add(u.name)
+    size = _size(lts)
+    if mode != "auto" or not lts.domains or size < PRODUCT_MIN_SIZE:
+        return lts
+    try:   # within a budget: the product only wins when it is small
+        product = _explore_with(cc, spec, min(max_states, size // PRODUCT_GAIN + 1), None, give_up=True)
+    except _OverBudget:
+        return lts
+    if _size(product) * PRODUCT_GAIN <= size:
+        product.enumerated = sorted(set(lts.domains) | concrete)
+        return product
+    return lts
 
 
-def _explore_with(cc: Ticker, spec: BehaviourSpec, max_states: int, concrete: frozenset[str] | None) -> _Lts:
+#: "auto": the explicit product replaces the variables when their model has at least this size ...
+PRODUCT_MIN_SIZE = 10_000
+#: ... and the product's is at least this many times smaller
+PRODUCT_GAIN = 2
+
+
+class _OverBudget(Exception):  # noqa: N818 (the compiler's signal that a candidate exploration is too big)
+    pass
+
+
+def _size(lts: _Lts) -> int:
+    """What the model's steps cost: per step one, plus its guard's tests and its update's writes (the step
+    choice of ``core.encode.transitions`` has a branch per guarded step, its tests, and one per write)."""
+    return sum(1 + sum(len(t) for t in (e.guard or ())) + len(e.update) for trans in lts.trans for e in trans)
+
+
+def _explore_with(cc: Ticker, spec: BehaviourSpec, max_states: int, concrete: frozenset[str] | None, *,
+                  give_up: bool = False) -> _Lts:
     """Depth first over the tree states reachable from the start by ticks of the root.
 
     A tree state is ticked with a :class:`Board` that knows which entries are set and the values of the
@@ -184,7 +218,8 @@ def _explore_with(cc: Ticker, spec: BehaviourSpec, max_states: int, concrete: fr
     values it can have (those found so far: when a tick writes a new value, the states that read the entry are
     ticked again). A tick's guard is the values it assumed, its update what it wrote to them. An entry found
     with more than :data:`SYMBOLIC_VALUES` values, or whose forks found more than :data:`SYMBOLIC_STATES` new
-    states, raises :class:`_Unbounded`."""
+    states, raises :class:`_Unbounded`; ``give_up``: more than ``max_states`` states raises :class:`_OverBudget`
+    (not an error)."""
     n_nodes = len(cc.nodes)
     bb0 = cc.initial_bb()
     start_pos = cc.target_pos[spec.start]
@@ -242,6 +277,8 @@ def _explore_with(cc: Ticker, spec: BehaviourSpec, max_states: int, concrete: fr
                     if blame[name] >= SYMBOLIC_STATES:
                         raise _Unbounded(name)
                 if len(lts.pos) >= max_states:
+                    if give_up:
+                        raise _OverBudget()
                     raise BehaviourError(spec.tree.file, spec.tree.line,
                                          f"the tree has more than {max_states} reachable states; simplify it or "
                                          f"raise the limit")

@@ -20,10 +20,12 @@ from .tree import BehaviourError, BtNode
 from .xml import BUILTINS, load_tree
 
 #: the keys of the tree form of [behaviour]
-TREE_KEYS = ("tree", "main", "start", "motion_failure", "motions", "outcomes")
+TREE_KEYS = ("tree", "main", "start", "motion_failure", "blackboard", "motions", "outcomes")
 PATHS = ("linear", "joint")
 OUTCOMES = ("success", "failure", "any")
 MOTION_FAILURES = ("never", "anywhere")
+#: how the compiler keeps the blackboard (docs/behaviour.md, "The blackboard")
+BLACKBOARDS = ("auto", "variables", "enumerated")
 
 
 @dataclass
@@ -44,6 +46,8 @@ class BehaviourSpec:
     start    : the target the robot is at when the tree starts
     step     : ``[motion] step``, metres
     motion_failure : "never" | "anywhere" (a motion may stop at any pose and FAIL: a protective stop)
+    blackboard : "auto" (the entries as model variables unless the explicit product is a much smaller model),
+               "variables" (always, where they close), "enumerated" (the explicit product)
     sample   : (2, D) [here, target] -> (n, D) poses, both ends included; None: core.motion.sample_polyline
     point    : an arm's joints (n, D) -> tool positions (n, 3); None for the gripper
     """
@@ -55,6 +59,7 @@ class BehaviourSpec:
     start: str
     step: float
     motion_failure: str = "never"
+    blackboard: str = "auto"
     sample: Callable[[np.ndarray], np.ndarray] | None = None
     point: Callable[[np.ndarray], np.ndarray] | None = None
 
@@ -97,6 +102,9 @@ def parse_behaviour(c: Any, beh: dict, targets_raw: Any, base_dir: Path, step: f
     failure = c.string(beh.get("motion_failure", "never"), "behaviour.motion_failure")
     if failure not in MOTION_FAILURES:
         raise c.fail("behaviour.motion_failure", failure, f"must be one of {', '.join(MOTION_FAILURES)}")
+    blackboard = c.string(beh.get("blackboard", "auto"), "behaviour.blackboard")
+    if blackboard not in BLACKBOARDS:
+        raise c.fail("behaviour.blackboard", blackboard, f"must be one of {', '.join(BLACKBOARDS)}")
     motions = _motions(c, beh.get("motions", {}), arm)
     outcomes = _outcomes(c, beh.get("outcomes", {}), motions)
     targets = _targets(c, targets_raw, arm)
@@ -109,7 +117,7 @@ def parse_behaviour(c: Any, beh: dict, targets_raw: Any, base_dir: Path, step: f
     if arm is not None:
         s = arm.sampling(step)
         sample, point = s["sample"], s["point"]
-    return BehaviourSpec(tree, motions, outcomes, targets, start, step, failure, sample, point)
+    return BehaviourSpec(tree, motions, outcomes, targets, start, step, failure, blackboard, sample, point)
 
 
 def _motions(c: Any, raw: Any, arm: Any) -> dict[str, MotionType]:
