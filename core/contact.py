@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from .geometry import argwhere_3d
+
 #: the stated tolerance of the float64 computation: a distance within FLOAT_TOL * (1 + reach) metres of
 #: the reach (radius + clearance) counts as contact, so an exact tangent is not lost to rounding
 FLOAT_TOL = 1e-12
@@ -213,7 +215,7 @@ def solid_voxels_near(occupancy: np.ndarray, translate: np.ndarray, voxel_size: 
     if np.any(i1 <= i0):
         return np.zeros((0, 3), dtype=np.int64)
     sub = occupancy[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]]
-    return np.argwhere(sub).astype(np.int64) + i0
+    return argwhere_3d(sub).astype(np.int64) + i0
 
 
 def first_contact(centres: np.ndarray, spheres: Sequence[tuple[Sequence[float], float]], clearance: float,

@@ -98,6 +98,31 @@ def exact_limit(rho: np.ndarray) -> np.ndarray:
     return np.where(rho < 0, -1.0, rho ** 2 * (1 + EXACT_SLACK) + EXACT_SLACK)
 
 
+def nonzero_2d(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of an (n, L) bool array, the same (row, column) int64 arrays in the same (row-major)
+    order: from the flat indices, several times faster than numpy's 2-D nonzero."""
+    flat = np.flatnonzero(mask)
+    cols = mask.shape[1]
+    if cols & (cols - 1) == 0 and cols:  # a power of 2: shift and mask
+        shift = cols.bit_length() - 1
+        return flat >> shift, flat & (cols - 1)
+    row = flat // cols
+    return row, flat - row * cols
+
+
+def argwhere_3d(mask: np.ndarray) -> np.ndarray:
+    """``np.argwhere`` of an (a, b, c) bool array: the same (k, 3) int64 indices in the same (row-major) order
+    and memory layout (the transpose of a (3, k) array), from the flat indices: several times faster."""
+    flat = np.flatnonzero(mask)
+    b, c = mask.shape[1], mask.shape[2]
+    out = np.empty((3, len(flat)), dtype=np.intp)
+    np.floor_divide(flat, b * c, out=out[0])
+    rest = flat - out[0] * (b * c)
+    np.floor_divide(rest, c, out=out[1])
+    np.subtract(rest, out[1] * c, out=out[2])
+    return out.T
+
+
 @dataclass
 class Stencil:
     """The probe geometry shared by the model encoder, the loop and the refinement strategies.
@@ -332,7 +357,7 @@ class Stencil:
                 ok[i] = (off[:, 2] >= lo) & (off[:, 2] <= hi)
         vox = self.centre_voxel[s, poses][:, None, :] + off[None, :, :]    # (n, K, 3)
         ok &= np.all((vox >= 0) & (vox < self.max_res), axis=-1)
-        p_idx, k_idx = np.nonzero(ok)
+        p_idx, k_idx = nonzero_2d(ok)
         return poses[p_idx], vox[p_idx, k_idx], k_idx
 
     def loose_rows(self, poses: np.ndarray, occupancy: np.ndarray) -> list[tuple[int, int]]:

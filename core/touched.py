@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .abstraction import Abstraction, Leaf
-from .geometry import Stencil, exact_limit
+from .geometry import Stencil, argwhere_3d, exact_limit, nonzero_2d
 
 #: (rows x candidate leaves) tested in one vectorised pass: bounds the temporaries (3 floats each)
 PAIR_BUDGET = 1 << 21
@@ -41,7 +41,7 @@ def solid_leaves_in(abstraction: Abstraction, lo: np.ndarray, hi: np.ndarray) ->
         parent = None
         if r != a.base_res:  # a leaf at r has a split parent ...
             q0, q1 = i0 // 2, -(-i1 // 2)
-            split = np.argwhere(a.refined[r // 2][_box(q0, q1)])
+            split = argwhere_3d(a.refined[r // 2][_box(q0, q1)])
             if not len(split):   # no leaf at r here: skip the level's (large, at fine levels) bitmap
                 continue
             # read only the split parents' bounding box of the level
@@ -57,7 +57,7 @@ def solid_leaves_in(abstraction: Abstraction, lo: np.ndarray, hi: np.ndarray) ->
             mask &= up[off[0]:off[0] + mask.shape[0], off[1]:off[1] + mask.shape[1], off[2]:off[2] + mask.shape[2]]
         if r != m:  # ... and is not split itself
             mask &= ~a.refined[r][sl]
-        idx = np.argwhere(mask)
+        idx = argwhere_3d(mask)
         if len(idx):
             los.append((idx + i0) * s)
             sizes.append(np.full(len(idx), s, dtype=np.int64))
@@ -99,7 +99,7 @@ def touching_pairs(centre: np.ndarray, lim: np.ndarray, leaf_lo: np.ndarray,
             cc, clo, chi = centre[a2:b2], leaf_lo[cand], leaf_hi[cand]
             g = [np.maximum(0.0, np.maximum(clo[None, :, k] - cc[:, k, None], cc[:, k, None] - chi[None, :, k]))
                  for k in range(3)]                                                       # (n, L) per axis
-            r, l_ = np.nonzero(_dist2(g[0] * g[0], g[1] * g[1], g[2] * g[2]) <= lim[a2:b2, None])
+            r, l_ = nonzero_2d(_dist2(g[0] * g[0], g[1] * g[1], g[2] * g[2]) <= lim[a2:b2, None])
             rows_hit.append(r + a2)
             leaf_hit.append(cand[l_])
 
@@ -126,7 +126,7 @@ def solid_voxels_touched(centre: np.ndarray, lim: np.ndarray, abstraction: Abstr
     within reach (a cell out of reach holds no voxel within reach), so the cost follows the surface near each
     sphere, not the (2R+1)^3 voxels of its box."""
     a, m = abstraction, abstraction.max_res
-    base = np.argwhere(a.pyramid[a.base_res])
+    base = argwhere_3d(a.pyramid[a.base_res])
     kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
     rows_out, vox_out = [], []
     for start in range(0, len(centre), rows_per_pass):
@@ -263,16 +263,10 @@ class TouchedRows:
         if fresh:  # new arrays: the lists given out before stay as they were
             self._sph, self._pose, self._lo, self._size, self._vox = (
                 self._sph[order], self._pose[order], self._lo[order], self._size[order], self._vox[order])
-        todo = np.flatnonzero(self._vox[:, 0] < 0)  # pairs added since (many splits drop them again first)
-        if len(todo):
-            vox = self._vox if fresh else self._vox.copy()  # never write into lists given out
-            vox[todo] = _entry_voxel(stencil.centre[self._sph[todo], self._pose[todo]], self._lo[todo],
-                                     self._size[todo])
-            self._vox = vox
         P = stencil.n_poses
         count = np.bincount(self._pose, minlength=P).astype(np.int64, copy=False)
         first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64, copy=False)
-        # the held arrays are only ever replaced, never written in place (but for vox, copied above)
+        # the held arrays are only ever replaced, never written in place
         return first, count, self._vox, self._sph.astype(np.int64, copy=False)
 
     # ------------------------------------------------------------ from scratch
@@ -304,12 +298,12 @@ class TouchedRows:
         new = a.log[self._log:]
         self._log = len(a.log)
         kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
-        # the pairs held drop those whose leaf split; the children's pairs collect apart (a child may split in
-        # the same batch, at the next resolution), so the held pairs are copied once, at the end
+        # the pairs held drop those whose leaf split; the children's pairs collect apart, one chunk (sph, pose,
+        # lo, side) per resolution (a child may split in the same batch, at the next resolution: only the last
+        # chunk holds leaves of that side), so the held pairs are copied once, at the end; the order they come
+        # in does not matter (_assemble sorts the pairs, each by its own key)
         drop = np.zeros(len(self._sph), dtype=bool)
-        add: list[np.ndarray] = [np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                                 np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64),
-                                 np.zeros((0, 3), dtype=np.int64)]
+        chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
         for r in sorted({leaf.res for leaf in new}):
             s = m // r
             in_set = _split_now(a, r, self._leaf_lo, self._leaf_size)
@@ -321,13 +315,19 @@ class TouchedRows:
             self._leaf_lo = np.concatenate([self._leaf_lo[~in_set], child * (s // 2)])
             self._leaf_size = np.concatenate([self._leaf_size[~in_set], np.full(len(child), s // 2, dtype=np.int64)])
             hit = _split_now(a, r, self._lo, self._size) & ~drop
-            hit_new = _split_now(a, r, add[2], add[3])
-            if not hit.any() and not hit_new.any():
+            last = chunks[-1] if chunks and chunks[-1][3] == s else None
+            hit_new = _split_now(a, r, last[2], np.full(len(last[2]), s, dtype=np.int64)) if last else None
+            if not hit.any() and not (hit_new is not None and hit_new.any()):
                 continue
             drop |= hit
-            sph = np.concatenate([self._sph[hit], add[0][hit_new]])
-            pose = np.concatenate([self._pose[hit], add[1][hit_new]])
-            parent = np.concatenate([self._lo[hit], add[2][hit_new]]) // s
+            if last is not None and hit_new is not None and hit_new.any():
+                keep = ~hit_new
+                chunks[-1] = (last[0][keep], last[1][keep], last[2][keep], s)
+                sph = np.concatenate([self._sph[hit], last[0][hit_new]])
+                pose = np.concatenate([self._pose[hit], last[1][hit_new]])
+                parent = np.concatenate([self._lo[hit], last[2][hit_new]]) // s
+            else:
+                sph, pose, parent = self._sph[hit], self._pose[hit], self._lo[hit] // s
             # each row that touched a split leaf against that leaf's 8 children: within reach and SOLID. Per
             # axis a child's gap is one of the two halves' (n, 3, 2), so the centres are read once per parent
             h = s // 2
@@ -339,19 +339,19 @@ class TouchedRows:
                 half[:, :, b] = np.maximum(0.0, np.maximum(lo_b - c, c - (lo_b + h)))
             sq = half * half
             d2 = _dist2(sq[:, 0, :, None, None], sq[:, 1, None, :, None], sq[:, 2, None, None, :])  # (n, 2, 2, 2)
-            near, kid = np.nonzero(d2.reshape(-1, 8) <= lim[:, None])
+            near, kid = nonzero_2d(d2.reshape(-1, 8) <= lim[:, None])
             pyr, n2 = a.pyramid[2 * r], 2 * r
             flat = ((first[:, 0] * n2 + first[:, 1]) * n2 + first[:, 2])[near] + (kids @ [n2 * n2, n2, 1])[kid]
             solid = pyr.reshape(-1)[flat] if pyr.flags.c_contiguous else pyr[np.unravel_index(flat, pyr.shape)]
             near, kid = near[solid], kid[solid]
-            lo = (first[near] + kids[kid]) * h
-            keep = ~hit_new
-            size = np.full(len(near), h, dtype=np.int64)
-            add = [np.concatenate([add[0][keep], sph[near]]), np.concatenate([add[1][keep], pose[near]]),
-                   np.concatenate([add[2][keep], lo]), np.concatenate([add[3][keep], size]),
-                   np.concatenate([add[4][keep], _unknown_voxels(len(near))])]
-        if drop.any() or len(add[0]):
-            self._replace(drop, *add)
+            chunks.append((sph[near], pose[near], (first[near] + kids[kid]) * h, h))
+        chunks = [ch for ch in chunks if len(ch[0])]
+        if drop.any() or chunks:
+            sizes = [np.full(len(ch[0]), ch[3], dtype=np.int64) for ch in chunks]
+            # the entry voxels now: the chunks hold only pairs that stay (elementwise, as _assemble would)
+            vox = [_entry_voxel(st.centre[ch[0], ch[1]], ch[2], z) for ch, z in zip(chunks, sizes, strict=True)]
+            self._replace(drop, _cat([ch[0] for ch in chunks], self._sph), _cat([ch[1] for ch in chunks], self._pose),
+                          _cat([ch[2] for ch in chunks], self._lo), _cat(sizes, self._size), _cat(vox, self._vox))
 
     def _follow_edits(self, stencil: Stencil, a: Abstraction) -> None:
         """Test the rows of the poses the stencil added or changed since the last call again."""
@@ -437,9 +437,9 @@ def _entry_voxel(centre: np.ndarray, lo: np.ndarray, size: np.ndarray) -> np.nda
     return np.minimum(np.maximum(np.floor(near).astype(np.int64), lo), hi - 1)
 
 
-def _unknown_voxels(n: int) -> np.ndarray:
-    """(n, 3) entry voxels not computed yet (-1: a voxel index is never negative); _assemble fills them."""
-    return np.full((n, 3), -1, dtype=np.int64)
+def _cat(parts: list[np.ndarray], like: np.ndarray) -> np.ndarray:
+    """The parts one after another (none: empty, shaped and typed as ``like``)."""
+    return np.concatenate(parts) if parts else like[:0]
 
 
 def _split_now(a: Abstraction, r: int, lo: np.ndarray, size: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ from typing import Protocol
 import numpy as np
 
 from ..contact import contact_reach
+from ..geometry import nonzero_2d
 
 __all__ = ["ShapeLike", "shape_frame", "project_local", "closest_on_triangles", "shape_box_witness",
            "shape_contact"]
@@ -217,7 +218,7 @@ def _mesh_witness(shape: ShapeLike, F: np.ndarray, lo: np.ndarray, hi: np.ndarra
 
     rows = np.arange(n)
     run(rows, np.argmin(lower, axis=1))                                     # an upper bound per box
-    rows, tris = np.nonzero(lower <= dist[:, None])
+    rows, tris = nonzero_2d(lower <= dist[:, None])
     run(rows, tris)
     return ps, pb
 
