@@ -138,12 +138,19 @@ def solid_voxels_touched(centre: np.ndarray, lim: np.ndarray, abstraction: Abstr
             if not len(row):
                 break
             s = m // lvl
-            row = np.repeat(row, 8)
-            cell = (cell[:, None, :] * 2 + kids[None]).reshape(-1, 3)
-            keep = a.pyramid[lvl][cell[:, 0], cell[:, 1], cell[:, 2]]
-            row, cell = row[keep], cell[keep]
+            pyr = a.pyramid[lvl]
+            if pyr.flags.c_contiguous:  # the SOLID children, (cell, child) in order, by their flat index
+                first = ((cell[:, 0] * 2 * lvl + cell[:, 1] * 2) * lvl + cell[:, 2] * 2)   # the child at bit 0
+                idx = np.flatnonzero(pyr.reshape(-1)[first[:, None] + (kids @ [lvl * lvl, lvl, 1])[None]])
+                row, cell = row[idx >> 3], cell[idx >> 3] * 2 + kids[idx & 7]
+            else:
+                row = np.repeat(row, 8)
+                cell = (cell[:, None, :] * 2 + kids[None]).reshape(-1, 3)
+                keep = pyr[cell[:, 0], cell[:, 1], cell[:, 2]]
+                row, cell = row[keep], cell[keep]
             lo = cell * s
-            gap = np.maximum(0.0, np.maximum(lo - c[row], c[row] - (lo + s)))
+            cr = c[row]
+            gap = np.maximum(0.0, np.maximum(lo - cr, cr - (lo + s)))
             near = np.einsum("nk,nk->n", gap, gap) <= ll[row]
             row, cell = row[near], cell[near]
         rows_out.append(row + start)
@@ -263,10 +270,16 @@ class TouchedRows:
         if fresh:  # new arrays: the lists given out before stay as they were
             self._sph, self._pose, self._lo, self._size, self._vox = (
                 self._sph[order], self._pose[order], self._lo[order], self._size[order], self._vox[order])
+        todo = np.flatnonzero(self._vox[:, 0] < 0)  # pairs added since (many splits drop them again first)
+        if len(todo):
+            vox = self._vox if fresh else self._vox.copy()  # never write into lists given out
+            vox[todo] = _entry_voxel(stencil.centre[self._sph[todo], self._pose[todo]], self._lo[todo],
+                                     self._size[todo])
+            self._vox = vox
         P = stencil.n_poses
         count = np.bincount(self._pose, minlength=P).astype(np.int64, copy=False)
         first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64, copy=False)
-        # the held arrays are only ever replaced, never written in place
+        # the held arrays are only ever replaced, never written in place (but for vox, copied above)
         return first, count, self._vox, self._sph.astype(np.int64, copy=False)
 
     # ------------------------------------------------------------ from scratch
@@ -348,10 +361,10 @@ class TouchedRows:
         chunks = [ch for ch in chunks if len(ch[0])]
         if drop.any() or chunks:
             sizes = [np.full(len(ch[0]), ch[3], dtype=np.int64) for ch in chunks]
-            # the entry voxels now: the chunks hold only pairs that stay (elementwise, as _assemble would)
-            vox = [_entry_voxel(st.centre[ch[0], ch[1]], ch[2], z) for ch, z in zip(chunks, sizes, strict=True)]
+            # the entry voxels later, in _assemble: many of these pairs go again first (edits, a new start)
             self._replace(drop, _cat([ch[0] for ch in chunks], self._sph), _cat([ch[1] for ch in chunks], self._pose),
-                          _cat([ch[2] for ch in chunks], self._lo), _cat(sizes, self._size), _cat(vox, self._vox))
+                          _cat([ch[2] for ch in chunks], self._lo), _cat(sizes, self._size),
+                          _unknown_voxels(sum(len(ch[0]) for ch in chunks)))
 
     def _follow_edits(self, stencil: Stencil, a: Abstraction) -> None:
         """Test the rows of the poses the stencil added or changed since the last call again."""
@@ -435,6 +448,11 @@ def _entry_voxel(centre: np.ndarray, lo: np.ndarray, size: np.ndarray) -> np.nda
     hi = lo + size[:, None]
     near = np.minimum(np.maximum(centre, lo), hi)
     return np.minimum(np.maximum(np.floor(near).astype(np.int64), lo), hi - 1)
+
+
+def _unknown_voxels(n: int) -> np.ndarray:
+    """(n, 3) entry voxels not computed yet (-1: a voxel index is never negative); _assemble fills them."""
+    return np.full((n, 3), -1, dtype=np.int64)
 
 
 def _cat(parts: list[np.ndarray], like: np.ndarray) -> np.ndarray:
