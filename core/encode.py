@@ -12,8 +12,9 @@ never changes between iterations; only ``solid`` does.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, TypeVar
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from .motion import PoseGraph
 from .touched import TouchedRows
 
 VX, VY, VZ = Var("vx"), Var("vy"), Var("vz")
+T = TypeVar("T")
 
 
 @dataclass
@@ -162,15 +164,19 @@ def register_encodings(register):
         register(cls)
 
 
+def _kept(graph: PoseGraph, name: str, make: Callable[[PoseGraph], T]) -> T:
+    """``make(graph)``, kept on the graph until its version changes (the loop builds a model per check; the
+    behaviour changes only by motion refinement). On the graph itself: a copy starts without it."""
+    kept = getattr(graph, name, None)
+    if kept is None or kept[0] != graph.version:
+        kept = (graph.version, make(graph))
+        setattr(graph, name, kept)
+    return kept[1]
+
+
 def successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
-    """next(pose) as one option per branch index (the choice is nondeterministic); kept per graph until its
-    version changes (the loop builds a model per check, the behaviour changes only by motion refinement)."""
-    kept = getattr(graph, "_next_kept", None)  # on the graph itself: a copy starts without it
-    if kept is not None and kept[0] == graph.version:
-        return kept[1]
-    out = _successor_expr(graph)
-    graph._next_kept = (graph.version, out)  # type: ignore[attr-defined]
-    return out
+    """next(pose) as one option per branch index (the choice is nondeterministic), kept per graph version."""
+    return _kept(graph, "_next_kept", _successor_expr)
 
 
 def _successor_expr(graph: PoseGraph) -> tuple[Expr, ...]:
@@ -191,14 +197,15 @@ def transitions(graph: PoseGraph) -> tuple[dict[str, Type], dict, dict, dict[str
     With variables a step's pose and its updates must be one choice, so an input ``br`` picks the step and
     ``sel`` is the step taken: ``br`` if its guard holds, else the first step whose guard holds (some step's
     does: a tick always ends), so over all ``br`` exactly the allowed steps are taken (PoseGraph.moves)."""
-    P = graph.n_poses
-    state: dict[str, Type] = {"pose": IntType(0, P - 1)}
-    init: dict = {"pose": (Const(int(graph.start)),)}
     if not graph.variables:
-        return state, init, {"pose": successor_expr(graph)}, {}, {}
-    kept = getattr(graph, "_guarded_kept", None)
-    if kept is not None and kept[0] == graph.version:
-        return kept[1]
+        return ({"pose": IntType(0, graph.n_poses - 1)}, {"pose": (Const(int(graph.start)),)},
+                {"pose": successor_expr(graph)}, {}, {})
+    return _kept(graph, "_guarded_kept", _guarded_transitions)
+
+
+def _guarded_transitions(graph: PoseGraph) -> tuple[dict[str, Type], dict, dict, dict[str, Expr], dict[str, Type]]:
+    state: dict[str, Type] = {"pose": IntType(0, graph.n_poses - 1)}
+    init: dict = {"pose": (Const(int(graph.start)),)}
     pose, sel = Var("pose"), Var("sel")
 
     def holds(p: int, j: int) -> Expr:
@@ -235,9 +242,7 @@ def transitions(graph: PoseGraph) -> tuple[dict[str, Type], dict, dict, dict[str
         init[x] = (Const(int(graph.initial[x])),)
         nxt[x] = (Case(tuple(sets[x]), Var(x)) if sets[x] else Var(x),)
     inputs: dict[str, Type] = {"br": IntType(0, fan - 1)}
-    out = (state, init, nxt, defines, inputs)
-    graph._guarded_kept = (graph.version, out)  # type: ignore[attr-defined]
-    return out
+    return state, init, nxt, defines, inputs
 
 
 def build_model(graph: PoseGraph, stencil: Stencil, view: AbstractionView, encoding: Encoding,

@@ -170,17 +170,28 @@ class PoseGraph:
             self.joints = np.concatenate(jnt)
         return new
 
+    def first_state(self) -> tuple[int, tuple[tuple[str, int], ...]]:
+        """The start as a state of the behaviour: (pose, the variables' values as sorted pairs)."""
+        return self.start, tuple(sorted(self.initial.items()))
+
+    def next_states(self, state: tuple[int, tuple[tuple[str, int], ...]]
+                    ) -> list[tuple[int, tuple[int, tuple[tuple[str, int], ...]]]]:
+        """The steps out of a state (:meth:`first_state`'s form): (the pose it enters, the state it enters),
+        by :meth:`moves`."""
+        p, vals = state
+        return [(q, (q, tuple(sorted(new.items())))) for _, q, new in self.moves(p, dict(vals))]
+
     def reachable_steps(self, limit: int = 2_000_000) -> set[tuple[int, int]] | None:
         """The steps (p, q), p != q, some run from the start takes: a search over (pose, variables' values)
-        through ``moves``. None when it would visit more than ``limit`` states (then every step is drawn)."""
-        first = (self.start, tuple(sorted(self.initial.items())))
+        through :meth:`next_states`. None when it would visit more than ``limit`` states (then every step is
+        drawn)."""
+        first = self.first_state()
         seen, todo, out = {first}, [first], set()
         while todo:
-            p, vals = todo.pop()
-            for _, q, new in self.moves(p, dict(vals)):
-                if q != p:
-                    out.add((p, q))
-                nxt = (q, tuple(sorted(new.items())))
+            state = todo.pop()
+            for q, nxt in self.next_states(state):
+                if q != state[0]:
+                    out.add((state[0], q))
                 if nxt not in seen:
                     if len(seen) >= limit:
                         return None

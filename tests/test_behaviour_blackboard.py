@@ -58,8 +58,10 @@ def test_a_counter_bounded_only_by_a_retry_is_enumerated_with_the_tree_state():
     cb = compile_behaviour(spec(tree, {"C": "any"}))
     assert "n" not in {name for name, _ in cb.entries.values()}
     assert cb.enumerated == ["n"]
-    assert executions(cb, 12) == executions(compile_behaviour(spec(tree, {"C": "any"}), symbolic=False), 12)
-    assert SYMBOLIC_VALUES >= 2
+    product = compile_behaviour(spec(tree, {"C": "any"}), symbolic=False)
+    assert executions(cb, 12) == executions(product, 12)
+    # its only entry enumerated: the explicit product itself, found after n passed SYMBOLIC_VALUES values
+    assert cb.n_states == product.n_states and not cb.graph.variables and SYMBOLIC_VALUES < 100
 
 
 @pytest.mark.parametrize("block", range(4))

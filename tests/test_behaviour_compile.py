@@ -47,11 +47,11 @@ def executions(cb: CompiledBehaviour, k: int) -> set[tuple]:
         if u in cb.finished or len(run) == k:
             out.add(run + ((cb.finished.get(u, "..."),),))
             return
-        for v, nxt in cb.after(state):
+        for v, nxt in cb.graph.next_states(state):
             ev = tuple((e["node"], e["status"]) for e in cb.ticks[(u, v)])
             go(nxt, run + ((ev, tuple(round(float(x), 9) for x in g.positions[v])),))
 
-    go(cb.first(), ())
+    go(cb.graph.first_state(), ())
     return out
 
 

@@ -38,9 +38,9 @@ def model_lts(c: CompiledBehaviour) -> R.Lts:
     def nxt(state):
         u = state[0]
         return [(((tuple((e["node"], e["status"]) for e in c.ticks[(u, v)]), R._rounded(g.positions[v])),
-                  c.finished.get(v)), w) for v, w in c.after(state)]
+                  c.finished.get(v)), w) for v, w in c.graph.next_states(state)]
 
-    return R.Lts(c.first(), nxt)
+    return R.Lts(c.graph.first_state(), nxt)
 
 
 def spec_of(tmp_path: Path, body: str, *, outcomes: dict[str, str] | None = None, start: str = "home",

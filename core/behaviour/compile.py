@@ -70,16 +70,6 @@ class CompiledBehaviour:
             out += [{**e, "pose": u, **extra} for e in self.ticks.get((u, v), [])]
         return out
 
-    def first(self) -> tuple[int, tuple[tuple[str, int], ...]]:
-        """The start as a state of the behaviour: (pose, the variables' values as sorted pairs)."""
-        return self.graph.start, tuple(sorted(self.graph.initial.items()))
-
-    def after(self, state: tuple[int, tuple[tuple[str, int], ...]]
-              ) -> list[tuple[int, tuple[int, tuple[tuple[str, int], ...]]]]:
-        """The ticks out of a state: (the pose it enters, the state it enters), by ``PoseGraph.moves``."""
-        u, vals = state
-        return [(q, (q, tuple(sorted(new.items())))) for _, q, new in self.graph.moves(u, dict(vals))]
-
     def blackboard(self, values: Mapping[str, int]) -> dict[str, Value]:
         """The blackboard as a valuation of the model's variables gives it (unset entries left out)."""
         out: dict[str, Value] = {}

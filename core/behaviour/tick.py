@@ -59,11 +59,6 @@ def _split(c: TickState, k: int) -> list[TickState]:
     return [c] if k == 1 else [c.copy() for _ in range(k)]
 
 
-def bb_key(bb: dict[str, Value]) -> tuple:
-    # the type is part of the key: True == 1 in Python, not on the blackboard
-    return tuple(sorted((k, type(v).__name__, v) for k, v in bb.items()))
-
-
 class Ticker:
     """Static checks of the tree, then the tick semantics over :class:`TickState`."""
 
