@@ -5,14 +5,17 @@ it is this run's own and not the bench's; a run past its limit is killed with it
 
 from __future__ import annotations
 
+import csv
 import json
 import os
+import platform
 import re
 import signal
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -153,3 +156,26 @@ def code_version(root: Path) -> str:
         return subprocess.run(["git", "-C", str(root), *a], capture_output=True, text=True).stdout.strip()
     dirty = git("status", "--porcelain", "--untracked-files=no", "--", "core", "backends", "plugins")
     return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
+
+
+@contextmanager
+def csv_rows(out: Path, fields: list[str], cols: list[str], root: Path, timeout: float
+             ) -> Iterator[tuple[list[dict[str, Any]], Callable[[dict[str, Any]], None]]]:
+    """A bench's rows: prints the machine line, yields (rows, keep); ``keep(row)`` appends a row, writes it to
+    ``out`` at once (a long bench killed midway keeps what it measured) and prints its ``cols``."""
+    from _common import line
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+          f"voxcegar at {code_version(root)}; timeout {timeout:g} s per run", flush=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    with open(out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
+        w.writeheader()
+
+        def keep(row: dict[str, Any]) -> None:
+            rows.append(row)
+            w.writerow(row)
+            fh.flush()
+            print(line(row, cols, cols), flush=True)
+
+        yield rows, keep

@@ -18,14 +18,13 @@ bench/results/blackboard.csv. Not a timed test.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import platform
 import time
 from pathlib import Path
 
 from _common import table  # bench/ is on sys.path when run as a script
-from _cli_run import code_version, per_backend, summary, verify
+from _cli_run import code_version, csv_rows, per_backend, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
@@ -113,33 +112,23 @@ def main() -> int:
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "voxcegar" / "bench" / "blackboard")
     ap.add_argument("--out", type=Path, default=RESULTS / "blackboard.csv")
     args = ap.parse_args()
-    rows: list[dict] = []
-    for n in (int(x) for x in args.flags.split(",")):
-        path = files(n, args.cache / f"flags{n}")
-        rows.append({"flags": n, "mode": "product", **compiled(path, False)})
-        print(" ".join(f"{k}={v}" for k, v in rows[-1].items()), flush=True)
-        sym = compiled(path, True)
+    commit = code_version(ROOT)
+    with csv_rows(args.out, [*COLS, "commit"], COLS, ROOT, args.timeout) as (rows, keep):
+        for n in (int(x) for x in args.flags.split(",")):
+            path = files(n, args.cache / f"flags{n}")
+            keep({"flags": n, "mode": "product", **compiled(path, False), "commit": commit})
+            sym = compiled(path, True)
 
-        def run_one(backend: str, path: Path = path, n: int = n, sym: dict = sym) -> tuple[dict, dict | None]:
-            r = verify(path, backend=backend, base=2, max_res=args.max, timeout=args.timeout)
-            s = summary(r["report"])
-            row = {"flags": n, "mode": "variables", **sym, "backend": backend, "verdict": r["verdict"],
-                   "length": s.get("length", ""), "checks": s.get("checks", ""), "loop_s": s.get("loop_s", ""),
-                   "wall_s": r["wall_s"], "load": round(os.getloadavg()[0], 1),
-                   "note": (r["note"] or sym["note"])[:80]}
-            return row, r["report"]
+            def run_one(backend: str, path: Path = path, n: int = n, sym: dict = sym) -> tuple[dict, dict | None]:
+                r = verify(path, backend=backend, base=2, max_res=args.max, timeout=args.timeout)
+                s = summary(r["report"])
+                row = {"flags": n, "mode": "variables", **sym, "backend": backend, "verdict": r["verdict"],
+                       "length": s.get("length", ""), "checks": s.get("checks", ""), "loop_s": s.get("loop_s", ""),
+                       "wall_s": r["wall_s"], "load": round(os.getloadavg()[0], 1),
+                       "note": (r["note"] or sym["note"])[:80], "commit": commit}
+                return row, r["report"]
 
-        def keep(row: dict) -> None:
-            rows.append(row)
-            print(" ".join(f"{k}={v}" for k, v in row.items() if v != ""), flush=True)
-
-        per_backend(args.backends.split(","), run_one, keep)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=[*COLS, "commit"], extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({**r, "commit": code_version(ROOT)})
+            per_backend(args.backends.split(","), run_one, keep)
     print(f"\nCSV: {args.out}  ({platform.node()}, {os.cpu_count()} cores)")
     print(table(rows, f"n sensor flags as model variables vs the explicit product, Max {args.max}", COLS[:-1]))
     return 0

@@ -12,13 +12,11 @@ run of the same scenario (verdict, poses, contact, voxel). Writes bench/results/
 from __future__ import annotations
 
 import argparse
-import csv
 import os
-import platform
 from pathlib import Path
 
-from _common import line, table  # bench/ is on sys.path when run as a script
-from _cli_run import code_version, dump, path_line, per_backend, rewrite_scenario, summary, verify
+from _common import table  # bench/ is on sys.path when run as a script
+from _cli_run import code_version, csv_rows, dump, path_line, per_backend, rewrite_scenario, summary, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "pick_and_place"
@@ -46,19 +44,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=RESULTS / "long.csv")
     args = ap.parse_args()
     head = code_version(ROOT)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-          f"voxcegar at {head}; timeout {args.timeout:g} s per run", flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    rows = []
-    with open(args.out, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLS + ["commit"], extrasaction="ignore")
-        w.writeheader()
-        def keep(row: dict) -> None:
-            rows.append(row)
-            w.writerow(row)
-            fh.flush()
-            print(line(row, COLS, COLS), flush=True)
-
+    with csv_rows(args.out, COLS + ["commit"], COLS, ROOT, args.timeout) as (rows, keep):
         for scen in args.scenarios.split(","):
             toml = scenario_file(scen, args.step, args.cache)
 
