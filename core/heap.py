@@ -21,7 +21,9 @@ MMAP_THRESHOLD = 1 << 30
 
 
 def keep_freed_memory() -> bool:
-    """Set the thresholds once for this process; True when the C library took them."""
+    """Set the thresholds (and numpy's huge-page advice off) for this process; True when the C library took
+    the thresholds."""
+    _no_huge_page_advice()
     name = ctypes.util.find_library("c")
     if not name:
         return False
@@ -31,3 +33,14 @@ def keep_freed_memory() -> bool:
     except (OSError, AttributeError):  # not glibc (musl, macOS): its own policy stays
         return False
     return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD))
+
+
+def _no_huge_page_advice() -> None:
+    """numpy stops advising huge pages for its new arrays (a private switch, so looked up, never required)."""
+    try:
+        from numpy._core import multiarray
+    except ImportError:  # numpy 1.x
+        from numpy.core import multiarray  # type: ignore[no-redef]
+    switch = getattr(multiarray, "_set_madvise_hugepage", None)
+    if switch is not None:
+        switch(False)
