@@ -126,7 +126,7 @@ def segment_box_distance(a: Sequence[float] | np.ndarray, b: Sequence[float] | n
     n = len(lo)
     if n == 0:
         return np.zeros(0), np.zeros(0)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf/nan: no crossing, dropped below
         brk = np.concatenate([(lo - a_) / d, (hi - a_) / d], axis=1)          # (N, 6)
     brk = np.where(np.isfinite(brk), np.clip(brk, 0.0, 1.0), 0.0)
     knots = np.sort(np.concatenate([np.zeros((n, 1)), np.ones((n, 1)), brk], axis=1), axis=1)  # (N, 8)

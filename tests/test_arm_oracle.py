@@ -302,3 +302,39 @@ def test_a_near_miss_is_never_unsafe(tmp_path, gap):
     f = scenario(tmp_path, "near", [floor(0.49)], segs, z)
     outs, d = check(f, segs, z, backends=("explicit",), expect={Verdict.SAFE, Verdict.UNKNOWN})
     assert gap - 1e-6 < d < gap + 1e-6, (d, gap)
+
+
+def test_a_sinking_sweep_finds_its_first_contact(monkeypatch):
+    """One step on which the gripper sweeps sideways (pan) while it sinks into a floor 2 mm below the fingers:
+    the contact search's margin stalls within the witness's convergence just before the contact, so it must
+    step on by its resolution and show the contact (it once spent all its 512 evaluations there and showed
+    none). The contact is checked with fcl at the configuration found, and no configuration before it, sampled,
+    meets a voxel."""
+    from types import SimpleNamespace
+
+    from voxcegar.core.robot import body as body_mod
+    from voxcegar.core.robot.urdf import load_arm
+    z = _mount_for(0.002)
+    arm = load_arm(UR5, mount_translate=(*MOUNT_XY, z), source="ur5.urdf")
+    body = body_mod.ArmBody(arm, [body_mod.Part(n, n, arm.shapes_of(n)) for n in arm.links if n != "base_link"])
+    occ = np.zeros((MAX,) * 3, dtype=bool)
+    (x0, y0), (x1, y1) = FLOOR_XY
+    occ[round(x0 / VS):round(x1 / VS), round(y0 / VS):round(y1 / VS), :round(0.5 / VS)] = True  # top z = 0.5
+    ca = np.array(Q0)
+    cb = ca + [0.06, 0.01, 0.0, 0.0, 0.0, 0.0]   # pan 0.06 rad while the shoulder lowers the fingers ~6 mm
+    visits = []
+    exact_at = body_mod.ArmBody.exact_at
+    monkeypatch.setattr(body_mod.ArmBody, "exact_at", lambda self, *a, **k: visits.append(1) or exact_at(self, *a, **k))
+    found = body.step_contact(ca, cb, 0.0, occ, np.zeros(3), VS)
+    assert found is not None, f"no contact shown after {len(visits)} evaluations"
+    assert len(visits) < body_mod.MAX_CONTACT_NODES
+    t, hit = found
+    name = body.parts[hit["part"]].name
+    assert name == "gripper_link"
+    q = ca + t * (cb - ca)
+    assert link_voxel_distance(q, mount(z), name, hit["voxel"], np.zeros(3), VS) <= 1e-6
+    oracle = Oracle(SimpleNamespace(voxel_size=VS, translate=np.zeros(3), occupancy=occ), mount(z))
+    # the search's resolution: no point moves more than CONTACT_RESOLUTION metres in dt_res
+    dt_res = body_mod.CONTACT_RESOLUTION / float((body.part_coeff @ np.abs(cb - ca)).max())
+    for s in np.linspace(0.0, t - 4 * dt_res, 120):
+        assert oracle.contact(ca + s * (cb - ca)) is None, f"fcl: contact at t = {s} before the one found ({t})"

@@ -41,11 +41,18 @@ def sat_gap(shape: Shape, T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.n
     """(N,) metres: a lower bound of the distance from the shape (placed by link frame ``T``) to each closed box
     [lo, hi] (N, 3): the largest separation along the 15 separating axes of the shape's oriented bounding box
     and the box (a gap along any unit axis is at most the distance). Spheres: centre distance minus radius."""
+    return np.maximum(0.0, sat_separation(shape, T, lo, hi))
+
+
+def sat_separation(shape: Shape, T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N,) metres: :func:`sat_gap` before it is clamped at 0. For a box or a sphere shape, <= 0 means the shape
+    meets the box: two boxes without a separating axis among these 15 overlap (the separating axis theorem),
+    a sphere whose centre is within its radius of the box meets it."""
     F = T @ shape.origin
     R, c = F[:3, :3], F[:3, 3]
     mid, half_b = 0.5 * (lo + hi), 0.5 * (hi - lo)
     if shape.kind == "sphere":
-        return np.maximum(0.0, point_box_distance(c, lo, hi) - float(shape.size[0]))
+        return point_box_distance(c, lo, hi) - float(shape.size[0])
     if shape.kind == "box":
         half_a = 0.5 * np.asarray(shape.size, dtype=float)
     elif shape.kind == "cylinder":
@@ -60,7 +67,7 @@ def sat_gap(shape: Shape, T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.n
     r_a = np.abs(U @ R) @ half_a                                                    # (k,)
     r_b = half_b @ np.abs(U).T                                                      # (N, k)
     sep = np.abs((mid - c) @ U.T) - r_a[None, :] - r_b
-    return np.maximum(0.0, sep.max(axis=1))
+    return sep.max(axis=1)
 
 
 @dataclass
@@ -387,6 +394,11 @@ class ArmBody(Body):
                                             distance=float(lb_sorted[a]) - self.padding)
                             break
                         dist, ps, pb = shape_box_witness(shape, T, lo[sel], lo[sel] + voxel_size)
+                        if shape.kind in ("box", "sphere"):
+                            # where they overlap, the projections converge slowly (~1e-11 m short of 0 as the
+                            # overlap begins): the separating axes decide it exactly, so the first contact is
+                            # not shown late
+                            dist = np.where(sat_separation(shape, T, lo[sel], lo[sel] + voxel_size) <= 0.0, 0.0, dist)
                         k = int(np.argmin(dist))
                         m = float(dist[k]) - reach
                         if dist[k] <= contact_reach(reach):
@@ -463,17 +475,12 @@ class ArmBody(Body):
                 return t, hit
             # the witness distance is the true one up to its convergence (~1e-9 m): keep that much back
             dt = min((f["margin"] - 1e-9) / bound[f["part"]] if bound[f["part"]] > 0 else np.inf for f in found)
-            if dt <= 0 or t + max(dt, 0.0) >= 1.0:
-                if t < 1.0 and dt > 0:
-                    t = 1.0  # free up to the end: look at the end itself once
-                    continue
-                if dt <= 0:
-                    t = t + CONTACT_RESOLUTION / max(float(bound.max()), 1e-300)
-                    if t >= 1.0:
-                        return None
-                    continue
+            # within that convergence of a contact the margin stalls at ~1e-9 m and dt at ~0: step on by the
+            # resolution (no point moves more than CONTACT_RESOLUTION metres), so a contact is found to it
+            dt = max(dt, CONTACT_RESOLUTION / max(float(bound.max()), 1e-300))
+            if t >= 1.0:
                 return None
-            t += dt
+            t = min(1.0, t + dt)  # free up to the end: the end itself is looked at once
         return None
 
     def first_contact(self, run: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
