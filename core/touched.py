@@ -127,7 +127,6 @@ def solid_voxels_touched(centre: np.ndarray, lim: np.ndarray, abstraction: Abstr
     sphere, not the (2R+1)^3 voxels of its box."""
     a, m = abstraction, abstraction.max_res
     base = argwhere_3d(a.pyramid[a.base_res])
-    kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
     rows_out, vox_out = [], []
     for start in range(0, len(centre), rows_per_pass):
         c, ll = centre[start:start + rows_per_pass], lim[start:start + rows_per_pass]
@@ -137,27 +136,65 @@ def solid_voxels_touched(centre: np.ndarray, lim: np.ndarray, abstraction: Abstr
         for lvl in a.levels[1:]:
             if not len(row):
                 break
-            s = m // lvl
-            pyr = a.pyramid[lvl]
-            if pyr.flags.c_contiguous:  # the SOLID children, (cell, child) in order, by their flat index
-                first = ((cell[:, 0] * 2 * lvl + cell[:, 1] * 2) * lvl + cell[:, 2] * 2)   # the child at bit 0
-                idx = np.flatnonzero(pyr.reshape(-1)[first[:, None] + (kids @ [lvl * lvl, lvl, 1])[None]])
-                row, cell = row[idx >> 3], cell[idx >> 3] * 2 + kids[idx & 7]
-            else:
-                row = np.repeat(row, 8)
-                cell = (cell[:, None, :] * 2 + kids[None]).reshape(-1, 3)
-                keep = pyr[cell[:, 0], cell[:, 1], cell[:, 2]]
-                row, cell = row[keep], cell[keep]
-            lo = cell * s
-            cr = c[row]
-            gap = np.maximum(0.0, np.maximum(lo - cr, cr - (lo + s)))
-            near = np.einsum("nk,nk->n", gap, gap) <= ll[row]
-            row, cell = row[near], cell[near]
+            row, cell = _solid_children_within(c, ll, row, cell, lvl, a)
         rows_out.append(row + start)
         vox_out.append(cell)
     if not rows_out:
         return np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=np.int64)
     return np.concatenate(rows_out), np.concatenate(vox_out).reshape(-1, 3)
+
+
+_KIDS = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
+
+
+def _solid_children_within(c: np.ndarray, ll: np.ndarray, row: np.ndarray, cell: np.ndarray, lvl: int,
+                           a: Abstraction) -> tuple[np.ndarray, np.ndarray]:
+    """The SOLID children at level ``lvl`` of the pairs (row (k,), cell (k, 3) at lvl / 2) within each row's
+    reach (centre c (n, 3) voxel units, squared reach ll (n,)): (row, child cell), by pair, children in order."""
+    s = a.max_res // lvl
+    pyr = a.pyramid[lvl]
+    if pyr.flags.c_contiguous:  # the SOLID children, (cell, child) in order, by their flat index
+        first = ((cell[:, 0] * 2 * lvl + cell[:, 1] * 2) * lvl + cell[:, 2] * 2)   # the child at bit 0
+        idx = np.flatnonzero(pyr.reshape(-1)[first[:, None] + (_KIDS @ [lvl * lvl, lvl, 1])[None]])
+        row, cell = row[idx >> 3], cell[idx >> 3] * 2 + _KIDS[idx & 7]
+    else:
+        row = np.repeat(row, 8)
+        cell = (cell[:, None, :] * 2 + _KIDS[None]).reshape(-1, 3)
+        keep = pyr[cell[:, 0], cell[:, 1], cell[:, 2]]
+        row, cell = row[keep], cell[keep]
+    lo = cell * s
+    cr = c[row]
+    gap = np.maximum(0.0, np.maximum(lo - cr, cr - (lo + s)))
+    near = np.einsum("nk,nk->n", gap, gap) <= ll[row]
+    return row[near], cell[near]
+
+
+def rows_touching_solid_in(centre: np.ndarray, lim: np.ndarray, abstraction: Abstraction, row: np.ndarray,
+                           voxel: np.ndarray, pairs_per_pass: int = 1 << 15) -> np.ndarray:
+    """(n,) bool: which rows touch a SOLID voxel of the Max grid (exact test), given for each row every SOLID
+    leaf of the abstraction it touches, as pairs (row (k,), a Max voxel of the leaf (k, 3)), e.g. the touched
+    lists. A SOLID Max voxel a row touches lies in a SOLID leaf it touches, so the descent starts at those
+    leaves, not at Base: the same answer as :func:`rows_touching_solid` for the levels above them skipped."""
+    a, m = abstraction, abstraction.max_res
+    out = np.zeros(len(centre), dtype=bool)
+    voxel = np.asarray(voxel, dtype=np.int64).reshape(-1, 3)
+    res = a.leaf_res_of(voxel)
+    at_max = res == m
+    out[row[at_max]] = True  # the leaf is the voxel, SOLID (the lists hold SOLID leaves only)
+    for p0 in range(0, len(row), pairs_per_pass):
+        rw, vx, rs = row[p0:p0 + pairs_per_pass], voxel[p0:p0 + pairs_per_pass], res[p0:p0 + pairs_per_pass]
+        keep = (rs < m) & ~out[rw]
+        rw, vx, rs = rw[keep], vx[keep], rs[keep]
+        cur_r, cur_c = rw[:0], vx[:0]
+        for lvl in a.levels[1:]:
+            join = rs == lvl // 2  # pairs whose leaf is at the parent level start here
+            if join.any():
+                cur_r = np.concatenate([cur_r, rw[join]])
+                cur_c = np.concatenate([cur_c, vx[join] // (m // (lvl // 2))])
+            if len(cur_r):
+                cur_r, cur_c = _solid_children_within(centre, lim, cur_r, cur_c, lvl, a)
+        out[cur_r] = True
+    return out
 
 
 def rows_touching_solid(centre: np.ndarray, lim: np.ndarray, abstraction: Abstraction) -> np.ndarray:
@@ -513,12 +550,15 @@ def poses_touching_solid(stencil: Stencil, abstraction: Abstraction, poses: np.n
         occ = abstraction.grid.occupancy
         sure = np.unique(pose[occ[vox[:, 0], vox[:, 1], vox[:, 2]]])
         rest = ~np.isin(pose, sure)
-        row = np.unique(pose[rest] * stencil.n_spheres + sph[rest])  # the other poses' listed rows, once each
+        key = pose[rest] * stencil.n_spheres + sph[rest]
+        row, entry_row = np.unique(key, return_inverse=True)  # the other poses' listed rows, once each
         sph, pose = row % stencil.n_spheres, row // stencil.n_spheres
         c, lim = stencil.centre[sph, pose], exact_limit(stencil.rho[sph, pose])
-        return np.union1d(sure, pose[rows_touching_solid(c, lim, abstraction)])
+        # each row's listed leaves are every SOLID leaf it touches: the descent starts there
+        hit = rows_touching_solid_in(c, lim, abstraction, entry_row.reshape(-1), vox[rest])
+        return np.union1d(sure, pose[hit])
     return np.unique(pose[rows_touching_solid(c, lim, abstraction)])
 
 
-__all__ = ["Leaf", "TouchedRows", "poses_touching_solid", "rows_touching_solid", "solid_leaves_at", "solid_leaves_in",
+__all__ = ["Leaf", "TouchedRows", "poses_touching_solid", "rows_touching_solid", "rows_touching_solid_in", "solid_leaves_at", "solid_leaves_in",
            "solid_voxels_at", "solid_voxels_touched", "touched_rows", "touching_pairs", "voxels_at"]

@@ -227,3 +227,30 @@ def test_poses_touching_solid_from_the_lists_is_the_full_test(problem):
             if leaf.res < a.max_res and a.is_leaf(leaf):
                 a.refine(leaf)
     assert len(poses_touching_solid(st, a)) > 0
+
+
+@pytest.mark.parametrize("example", ["pick_and_place/collision.toml", "ur5_cell/collision.toml"])
+def test_rows_touching_solid_from_their_leaves_is_the_descent_from_base(example):
+    """Started at each row's listed leaves, the descent gives every row the answer of the descent from Base, at
+    every stage of refinement (the arm: 26 spheres of several links, many leaves per row)."""
+    if example.startswith("ur5"):
+        pytest.importorskip("yourdfpy")
+    from voxcegar.core.touched import rows_touching_solid, rows_touching_solid_in
+    problem = load_problem(EXAMPLE.parents[1] / example, 32)
+    a = Abstraction(problem.grid, 4)
+    st = problem.stencil
+    c, lim = st.centre.reshape(-1, 3), exact_limit(st.rho.reshape(-1))
+    rng = np.random.default_rng(7)
+    touching = 0
+    for _ in range(8):
+        first, count, vox, sph = touched_rows(st, a)
+        row = sph * st.n_poses + np.repeat(np.arange(len(count)), count)   # an entry's row: sphere * P + pose
+        want = rows_touching_solid(c, lim, a)
+        got = rows_touching_solid_in(c, lim, a, row, vox, pairs_per_pass=int(rng.integers(50, 5000)))
+        np.testing.assert_array_equal(got, want)
+        touching += int(want.sum())
+        for e in rng.choice(len(vox), min(6, len(vox)), replace=False) if len(vox) else []:
+            leaf = a.leaf_of(tuple(vox[e]))
+            if leaf.res < a.max_res and a.is_leaf(leaf):
+                a.refine(leaf)
+    assert touching > 0
