@@ -78,11 +78,14 @@ class Body:
         return self
 
     def refine_cover(self, config: np.ndarray, sphere: int, inflation: np.ndarray, clearance: float,
-                     occupancy: np.ndarray, translate: np.ndarray, voxel_size: float) -> int:
+                     occupancy: np.ndarray, translate: np.ndarray, voxel_size: float,
+                     motion_floor: float = 0.0) -> int:
         """A hit of ``sphere`` at ``config`` (``inflation`` (S,) metres per sphere there) that the cover makes
         rather than the motion (the exact shape stays farther than the inflation): split the cover spheres
-        responsible; returns how many (0: not a cover hit, or an exact cover). Sphere ids change."""
-        del config, sphere, inflation, clearance, occupancy, translate, voxel_size  # the gripper's cover is exact
+        responsible; returns how many (0: not a cover hit, an exact cover, or one the motion's refinement
+        settles more cheaply; ``motion_floor``: the inflation below which the motion is not cut). Sphere ids
+        change."""
+        del config, sphere, inflation, clearance, occupancy, translate, voxel_size, motion_floor  # an exact cover
         return 0
 
     def inflation(self, configs: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int,

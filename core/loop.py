@@ -350,7 +350,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         if rows or not stencil.loose_rows(np.array([cex.pose]), g.occupancy):
             h = stencil.rho[:, cex.pose] * stencil.voxel_size - np.asarray(stencil.radii) - stencil.clearance
             split = body.refine_cover(graph.configs[cex.pose], cex.sphere, h, stencil.clearance, g.occupancy,
-                                      g.translate, g.voxel_size)
+                                      g.translate, g.voxel_size, motion_floor=motion_tolerance)
             if split:
                 part = body.owners[min(cex.sphere, body.n_spheres - 1)]
                 stencil, envelope = _rebuild(problem, body, graph, stencil, unresolved, envelope=not rows)

@@ -35,6 +35,11 @@ CONTACT_RESOLUTION = 1e-7
 MAX_SPHERES = 4000
 #: how many configurations one step's exact contact search may visit
 MAX_CONTACT_NODES = 512
+#: a cover hit goes to the motion when the hit sphere's excess (how far it reaches beyond the shape) is more than
+#: this many times what it may be (exact margin - inflation): the cover would need more than log2 of it halvings
+#: (a split multiplies the spheres there by 8, and each sphere is a row at every pose), where halving the steps
+#: at the pose halves the inflation with a few poses
+MOTION_FIRST = 4.0
 
 
 def sat_gap(shape: Shape, T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -201,7 +206,8 @@ class ArmBody(Body):
         return f"arm {self.arm.name!r}: {links} link(s) as {how}, {self.n_spheres} spheres{pad}"
 
     def refine_cover(self, config: np.ndarray, sphere: int, inflation: np.ndarray, clearance: float,
-                     occupancy: np.ndarray, translate: np.ndarray, voxel_size: float) -> int:
+                     occupancy: np.ndarray, translate: np.ndarray, voxel_size: float,
+                     motion_floor: float = 0.0) -> int:
         part = int(self.sphere_part[sphere])
         h = np.asarray(inflation, dtype=float)
         exact = self.exact_at(config, clearance, occupancy, translate, voxel_size, parts=[part],
@@ -210,6 +216,11 @@ class ArmBody(Body):
             return 0  # the shape itself comes within the inflation: the motion is to blame
         gaps, _ = self._sphere_gaps(self.centres(config)[:, 0, :], h + clearance + voxel_size, occupancy,
                                     translate, voxel_size)
+        # the hit sphere reaches `excess` beyond the shape towards the SOLID voxels; the hit goes once its excess
+        # is below exact - h: a split about halves it, so many halvings are needed when that is much smaller
+        excess = exact - (float(gaps[sphere]) - clearance)
+        if excess > MOTION_FIRST * (exact - h[sphere]) and h[sphere] > 2.0 * motion_floor:
+            return 0  # halving the steps here (halving h) is cheaper than the cover's many splits
         # every sphere of the part whose inflated cover touches here, last first (ids after a split shift)
         mine = np.flatnonzero((gaps - clearance <= h + 1e-12) & (self.sphere_part == part))
         if self.n_spheres + len(mine) > MAX_SPHERES:
