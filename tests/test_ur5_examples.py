@@ -2,7 +2,7 @@
 
 The collision and the safe cycle are checked at coarse Max resolutions so that every backend runs in seconds;
 the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it), where only
-`explicit` answers within a test's time (about a minute; see README, Status).
+`explicit` answers within a test's time (about 10 s; see README, "Robot arms").
 Expected values come from the geometry of the scene (the carried part crosses the middle tray's rim at the
 height of the pick; lifted to 0.98 m it clears every rim), not from a previous run."""
 
