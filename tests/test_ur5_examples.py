@@ -1,8 +1,8 @@
 """The UR5 cell examples (examples/ur5_cell): every backend gives the same verdict, run and contact.
 
 The collision and the safe cycle are checked at coarse Max resolutions so that every backend runs in seconds;
-the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it), where only
-`explicit` answers within a test's time (about 10 s; see README, "Robot arms").
+the near miss only exists at its own Max 256 (4 mm above the rim: coarser voxels swallow it), where `explicit`
+(about 10 s) and `nusmv` (about 45 s) answer within a test's time; `bmc` takes minutes (see README, Status).
 Expected values come from the geometry of the scene (the carried part crosses the middle tray's rim at the
 height of the pick; lifted to 0.98 m it clears every rim), not from a previous run."""
 
@@ -74,9 +74,10 @@ def test_the_html_report_draws_the_arm_at_its_contact(tmp_path):
 
 
 @pytest.mark.slow
-def test_near_miss_is_proved_at_its_own_max_256():
+@pytest.mark.parametrize("backend", ["explicit", "nusmv"])
+def test_near_miss_is_proved_at_its_own_max_256(backend):
     # lifted so that the carried part passes 4.1 mm above the middle tray's rim (make_scenarios.py, measured
-    # with the exact shapes): SAFE at 256, where a voxel is 6.25 mm
-    out = _run("near_miss.toml", "explicit", 256)
+    # with the exact shapes): SAFE at 256, where a voxel is 6.25 mm (nusmv: about 45 s; bmc: see README)
+    out = _run("near_miss.toml", backend, 256)
     assert out.verdict is Verdict.SAFE, out.reason
     assert out.proof
