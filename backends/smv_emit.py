@@ -51,7 +51,7 @@ from voxcegar.core.model import (kind_of, ARITH_OPS, COMPARE_OPS, And, Binary, B
                                  Expr, Ite, Lookup, Model, Neg, Not, Or, Var, Bounds, evaluate,
                                  lookup_runs)
 
-from .smv_fit import LIMIT, fit_model
+from .smv_fit import LIMIT, Fitted, fit_model
 
 #: the fewest values of a state variable written as a word (see the module doc)
 WORD_MIN = 1024
@@ -389,14 +389,26 @@ def _assigns(em: _Emitter, model: Model
     return assigns, sections, range_checks, range_defs
 
 
+#: the interpreter's recursion limit while emitting: the emitter recurses on expression trees (a pose's
+#: successor chain can be thousands deep); the caller's own limit is restored afterwards
+EMIT_RECURSION = 20000
+
+
 def emit(model: Model, word_min: int = WORD_MIN) -> Emitted:
     """The SMV text of ``model`` (validated first, then fitted into NuSMV's 32-bit integers by
     :func:`~.smv_fit.fit_model`, which may raise ModelNotSupported) and its name maps."""
     model = model.validate().cone()   # observables (the voxel of an entry) cost NuSMV seconds to flatten
     fitted = fit_model(model)
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old, EMIT_RECURSION))
+    try:
+        return _emit(fitted, word_min)
+    finally:
+        sys.setrecursionlimit(old)
+
+
+def _emit(fitted: Fitted, word_min: int) -> Emitted:
     model = fitted.model
-    if sys.getrecursionlimit() < 20000:
-        sys.setrecursionlimit(20000)  # deep expression trees (the emitter recurses on them)
     em = _Emitter(model, word_min)
     out = io.StringIO()
     w = out.write

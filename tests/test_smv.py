@@ -676,3 +676,18 @@ def test_words_answer_as_the_explicit_search(bad, length):
     else:
         assert ref.trace.length == res.trace.length == length
         assert replay(model, res.trace).length == length
+
+
+def test_emit_needs_a_deep_stack_only_while_it_emits():
+    """A successor chain thousands of Ites deep is emitted (the emitter recurses on it), and the interpreter's
+    recursion limit is the caller's again afterwards (no backend call leaves process state changed)."""
+    p = Var("p")
+    chain = p + 1
+    for i in range(3000):  # nested, not a flat Case: the tree is 3,000 deep
+        chain = Ite(p.eq(i % 50), Const(i % 50), chain)
+    m = Model("deep", {"p": IntType(0, 60)}, init={"p": (Const(0),)},
+              next={"p": (Ite(p.lt(59), chain, p),)}, invariants={"ok": p.le(60)}).validate()
+    before = sys.getrecursionlimit()
+    assert before < smv_emit.EMIT_RECURSION
+    assert "MODULE main" in emit(m).text
+    assert sys.getrecursionlimit() == before
