@@ -88,6 +88,14 @@ class Body:
         del config, sphere, inflation, clearance, occupancy, translate, voxel_size, motion_floor  # an exact cover
         return 0
 
+    def exact_margin(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
+                     voxel_size: float, horizon: float) -> tuple[float, str, tuple[int, int, int]] | None:
+        """Where the exact shape is at ``config`` when its spheres are not it: (margin beyond the clearance,
+        metres, the part, the voxel) if some SOLID voxel is within ``horizon`` metres beyond the clearance;
+        None for a body whose spheres are its exact shape (the gripper), or when nothing is that near."""
+        del config, clearance, occupancy, translate, voxel_size, horizon
+        return None
+
     def inflation(self, configs: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int,
                   spheres: np.ndarray | None = None) -> np.ndarray:
         """(S, P) metres: per sphere and pose, half its longest step bound into or out of the pose (only

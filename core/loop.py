@@ -537,9 +537,13 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
                         f"around pose {p}", grazing)
     if not any(p in e for e in parts):
         seg = graph.segment_names[int(graph.segment_of[p])]
+        # the bound along the steps is the cover's (an arm's is below the shape's): say where the shape itself is
+        shape = body.exact_margin(cfg[p], stencil.clearance, g.occupancy, g.translate, g.voxel_size, tolerance)
+        at = "" if shape is None else (f"; at the pose itself {shape[1]!r} is {shape[0] * 1000:.4g} mm from "
+                                       f"Max-res voxel {list(shape[2])}")
         return NearMiss(f"within {max(focus_gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} "
-                        f"(Max-res voxel {list(focus_voxel)}): below the motion tolerance of {tolerance:g} m, so "
-                        f"neither contact nor clearance can be shown", grazing)
+                        f"(Max-res voxel {list(focus_voxel)}{at}): below the motion tolerance of {tolerance:g} m, "
+                        f"so neither contact nor clearance can be shown", grazing)
     n_before = graph.n_poses
     new = graph.resample(parts, None if graph.joints is None else body.point)
     cfg = graph.configs

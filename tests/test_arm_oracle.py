@@ -338,3 +338,20 @@ def test_a_sinking_sweep_finds_its_first_contact(monkeypatch):
     dt_res = body_mod.CONTACT_RESOLUTION / float((body.part_coeff @ np.abs(cb - ca)).max())
     for s in np.linspace(0.0, t - 4 * dt_res, 120):
         assert oracle.contact(ca + s * (cb - ca)) is None, f"fcl: contact at t = {s} before the one found ({t})"
+
+
+def test_a_graze_below_the_tolerance_is_unknown_and_says_where_the_shape_is(tmp_path):
+    """The fingertips pass 0.05 mm above the floor's top face (below the 0.1 mm motion tolerance): UNKNOWN, never
+    SAFE or UNSAFE, and the reason gives the exact shape's distance there (the cover's bound is below it), which
+    the oracle's own finger height confirms."""
+    import re
+    segs = [[Q0, Q1]]
+    gap = 5e-5
+    z = _mount_for(gap)
+    f = scenario(tmp_path, "graze", [floor(0.49)], segs, z)
+    outs, d = check(f, segs, z, backends=("explicit",), expect={Verdict.UNKNOWN})
+    assert abs(d - gap) < 1e-6, d
+    reason = outs["explicit"].reason
+    m = re.search(r"'(\w+)' is ([0-9.e-]+) mm from Max-res voxel", reason)
+    assert m is not None, reason
+    assert m.group(1) == "gripper_link" and abs(float(m.group(2)) - gap * 1000) < 1e-3, reason

@@ -421,6 +421,14 @@ class ArmBody(Body):
             out.append(best)
         return out
 
+    def exact_margin(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
+                     voxel_size: float, horizon: float) -> tuple[float, str, tuple[int, int, int]] | None:
+        found = self.exact_at(config, clearance, occupancy, translate, voxel_size, horizon=horizon)
+        best = min(found, key=lambda f: f["margin"])
+        if best["voxel"] is None or not np.isfinite(best["margin"]):
+            return None
+        return float(best["margin"]), self.parts[best["part"]].name, best["voxel"]
+
     def _step_windows(self, ca: np.ndarray, cb: np.ndarray, horizon: float, clearance: float, occ: np.ndarray,
                       translate: np.ndarray, vs: float, parts: list[int]) -> dict[int, tuple]:
         """Per part, the SOLID voxels (voxels (n, 3), corners (n, 3) metres, k-d tree of their centres) that any
