@@ -88,11 +88,22 @@ class Body:
         del config, sphere, inflation, clearance, occupancy, translate, voxel_size, motion_floor  # an exact cover
         return 0
 
+    def clear_at(self, pose: int, config: np.ndarray, sphere: int, inflation: np.ndarray, clearance: float,
+                 occupancy: np.ndarray, translate: np.ndarray, voxel_size: float, motion_floor: float = 0.0) -> list[int]:
+        """A hit of ``sphere`` at ``pose`` (``config``; ``inflation`` (S,) metres per sphere there) where the exact
+        shape of its part, grown by the largest inflation of the part's spheres there (at least ``motion_floor``),
+        is shown clear of every SOLID voxel: the part's spheres (ids) that may then touch nothing at this pose
+        (it is recorded, so :meth:`present` keeps them and their successors absent there). [] when not shown
+        (or exact spheres)."""
+        del pose, config, sphere, inflation, clearance, occupancy, translate, voxel_size, motion_floor
+        return []
+
     def exact_margin(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
                      voxel_size: float, horizon: float) -> tuple[float, str, tuple[int, int, int]] | None:
         """Where the exact shape is at ``config`` when its spheres are not it: (margin beyond the clearance,
-        metres, the part, the voxel) if some SOLID voxel is within ``horizon`` metres beyond the clearance;
-        None for a body whose spheres are its exact shape (the gripper), or when nothing is that near."""
+        metres, the part, the voxel) if the shape is within ``horizon`` metres beyond the clearance
+        of a SOLID voxel; None for a body whose spheres are its exact shape (the gripper), or when nothing is
+        that near."""
         del config, clearance, occupancy, translate, voxel_size, horizon
         return None
 

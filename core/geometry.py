@@ -261,6 +261,15 @@ class Stencil:
                 if (s, p) in self.exact:
                     self.make_exact([(s, p)])
 
+    def drop_rows(self, spheres: Sequence[int], pose: int) -> None:
+        """The spheres touch nothing at ``pose`` from now on (absent there, as a payload not carried)."""
+        s = np.asarray(spheres, dtype=np.int64)
+        self.rho[s, pose] = -1.0
+        self._probe.pop("threshold", None)  # rho changed in place
+        for k in s.tolist():
+            self.exact.pop((k, int(pose)), None)
+        self.edits.append(np.array([pose], dtype=np.int64))
+
     def make_exact(self, rows: Sequence[tuple[int, int]]) -> None:
         """Make rows (sphere, pose) exact: touched iff the inflated sphere meets the voxel (+ slack)."""
         r = self.probe_reach

@@ -362,6 +362,18 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         moved = _refine_motion(problem, body, graph, stencil, envelope, cex, it, motion_tolerance, rows, a,
                                encoding)
         if isinstance(moved, NearMiss):
+            # before it goes aside: the part's exact shape, grown by its inflation, may be shown clear at the
+            # pose (the cover is what comes near); then its spheres touch nothing there. One pose per check, so
+            # only where the cover and the motion are spent, not as the first choice
+            h = stencil.rho[:, cex.pose] * stencil.voxel_size - np.asarray(stencil.radii) - stencil.clearance
+            g = problem.grid
+            dropped = body.clear_at(cex.pose, graph.configs[cex.pose], cex.sphere, h, stencil.clearance,
+                                    g.occupancy, g.translate, g.voxel_size, motion_floor=motion_tolerance)
+            if dropped:
+                stencil.drop_rows(dropped, cex.pose)
+                it.motion.append({"kind": "clear", "pose": cex.pose, "part": body.owners[dropped[0]],
+                                  "spheres": len(dropped)})
+                continue
             if cex.pose in unresolved:
                 return _finish(out, t0, reason=moved.reason)
             # this pose and every other as close below the tolerance go aside at once, not one check each
@@ -538,7 +550,8 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
     if not any(p in e for e in parts):
         seg = graph.segment_names[int(graph.segment_of[p])]
         # the bound along the steps is the cover's (an arm's is below the shape's): say where the shape itself is
-        shape = body.exact_margin(cfg[p], stencil.clearance, g.occupancy, g.translate, g.voxel_size, tolerance)
+        shape = body.exact_margin(cfg[p], stencil.clearance, g.occupancy, g.translate, g.voxel_size,
+                                  max(tolerance, g.voxel_size))
         at = "" if shape is None else (f"; at the pose itself {shape[1]!r} is {shape[0] * 1000:.4g} mm from "
                                        f"Max-res voxel {list(shape[2])}")
         return NearMiss(f"within {max(focus_gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} "

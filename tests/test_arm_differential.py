@@ -81,3 +81,16 @@ def test_campaign_scene(tmp_path, index, status):
     for r in rows:
         assert not r["problems"], r["problems"]
         assert r["verdict"] in ("safe", "unsafe", "unknown", "timeout"), r["verdict"]
+
+
+@pytest.mark.slow   # about 75 s: the upper arm's cover is split to its limit first
+def test_a_cover_that_cannot_be_split_below_the_inflation_is_settled_by_the_exact_shape(tmp_path):
+    """Seed-1 scene 18: the oracle keeps the arm 1.09 mm from every SOLID voxel, but the upper arm's cover stays
+    within the inflation of a ceiling until its 4,000 spheres are spent, and the motion cannot be cut below its
+    tolerance: it was UNKNOWN ('within 0 mm of contact'). The exact shape, grown by the inflation, is shown
+    clear there (a rigorous lower bound), so its spheres leave those poses: SAFE, as the oracle says."""
+    require_backend("explicit")
+    rows = D.run_scene(arm(), scene(18), tmp_path, ["explicit"], timeout=300)
+    r = rows[0]
+    assert r["oracle"] == "clear" and not r["problems"], (r["oracle"], r["problems"])
+    assert r["verdict"] == "safe", r["reason"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import need
-from voxcegar.core.robot.shapes import shape_box_witness, shape_contact
+from voxcegar.core.robot.shapes import separation_along, shape_box_witness, shape_contact
 
 fcl = need("fcl")
 
@@ -115,6 +115,28 @@ def test_convex_witness_against_fcl_and_a_dual_certificate(kind):
           f"max {diffs.max():.2e}; within 1e-6: {np.mean(diffs <= 1e-6):.1%}")
     if kind == "sphere":
         assert diffs.max() <= 1e-9
+
+
+@pytest.mark.parametrize("kind", ["box", "cylinder", "sphere"])
+def test_separation_along_any_direction_is_a_lower_bound(kind):
+    """separation_along is the gap between the closed-form supports (written here on their own) along any unit
+    direction, so it never exceeds the distance (here bounded above by the witness pair, whose points are
+    checked in the shape and the box), and along the witness direction it is the distance to 1e-9 m."""
+    rng = np.random.default_rng({"box": 11, "cylinder": 12, "sphere": 13}[kind])
+    for _ in range(25):
+        shape, T, lo, hi = _random_case(kind, rng)
+        F = T @ shape.origin
+        d, ps, pb = shape_box_witness(shape, T, lo, hi)
+        assert np.all(_inside(kind, shape.size, _local(F, ps))) and np.all((pb >= lo) & (pb <= hi))
+        n = rng.normal(size=(len(lo), 3))
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        got = separation_along(shape, T, lo, hi, n)
+        want = np.sum(np.where(n > 0, lo, hi) * n, axis=1) - _support(kind, shape.size, F, n)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        assert np.all(got <= d + 1e-12)
+        sep = d > 1e-9
+        along = separation_along(shape, T, lo[sep], hi[sep], (pb - ps)[sep] / d[sep, None])
+        assert np.all(along <= d[sep] + 1e-12) and np.all(d[sep] - along <= 1e-9)
 
 
 def _frame(R=None, t=(0, 0, 0)):

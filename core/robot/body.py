@@ -25,7 +25,7 @@ from ..contact import (Contact, contact_reach, least_within, nearest_bounds, nea
                        solid_voxels_near)
 from .cells import cell_sphere, initial_cells, split
 from .kinematics import link_transforms, motion_coefficients
-from .shapes import shape_box_witness
+from .shapes import separation_along, shape_box_witness
 from .trajectory import count_joint_poses, sample_joint_path
 from .urdf import Arm, Shape, hull_points
 
@@ -35,6 +35,9 @@ CONTACT_RESOLUTION = 1e-7
 MAX_SPHERES = 4000
 #: how many configurations one step's exact contact search may visit
 MAX_CONTACT_NODES = 512
+#: clear_at's certificate needs the shape's lower-bounded margin above the inflation by this much (metres: far
+#: above the rounding of coordinates, ~1e-15 m)
+CLEAR_MARGIN = 1e-9
 #: a cover hit goes to the motion when the hit sphere's excess (how far it reaches beyond the shape) is more than
 #: this many times what it may be (exact margin - inflation): the cover would need more than log2 of it halvings
 #: (a split multiplies the spheres there by 8, and each sphere is a row at every pose), where halving the steps
@@ -114,12 +117,14 @@ class ArmBody(Body):
             if not p.cells:
                 p.cells = [(i, lo, hi) for i, sh in enumerate(p.shapes) for lo, hi in initial_cells(sh, cover_radius)]
         self.cover_refinements = 0
+        self.cleared: dict[int, set[int]] = {}  # part -> poses where clear_at showed its shape clear
         self._index()
 
     def copy(self) -> ArmBody:
         """An independent copy (the loop refines the cover of its own)."""
         import copy
         out = copy.copy(self)
+        out.cleared = {i: set(q) for i, q in self.cleared.items()}
         out.parts = [copy.copy(p) for p in self.parts]
         for p in out.parts:
             p.cells = list(p.cells)
@@ -185,8 +190,9 @@ class ArmBody(Body):
 
     def present(self, segment_of: np.ndarray, names: list[str], successors: list[tuple[int, ...]]) -> np.ndarray | None:
         """(S, P) bool: a payload's spheres exist at the poses of its segments and at every pose a step into
-        them starts from (where it is picked up); None when the arm carries nothing."""
-        if all(p.segments is None for p in self.parts):
+        them starts from (where it is picked up), and no part's spheres at the poses :meth:`clear_at` cleared it
+        at; None when every sphere is everywhere."""
+        if all(p.segments is None for p in self.parts) and not self.cleared:
             return None
         seg = np.asarray(segment_of)
         out = np.ones((self.n_spheres, len(seg)), dtype=bool)
@@ -196,7 +202,28 @@ class ArmBody(Body):
             carry = np.isin(seg, [names.index(n) for n in p.segments])
             starts = np.array([any(carry[q] for q in succ) for succ in successors], dtype=bool)
             out[self.sphere_part == i] = carry | starts
+        for i, poses in self.cleared.items():
+            out[np.ix_(self.sphere_part == i, sorted(poses))] = False
         return out
+
+    def clear_at(self, pose: int, config: np.ndarray, sphere: int, inflation: np.ndarray, clearance: float,
+                 occupancy: np.ndarray, translate: np.ndarray, voxel_size: float, motion_floor: float = 0.0) -> list[int]:
+        # each point of the part lies in one of its spheres, whose inflation bounds that point's half-step
+        # motion around the pose: the shape grown by the largest of them covers the part there (docs/geometry.md)
+        part = int(self.sphere_part[sphere])
+        mine = np.flatnonzero(self.sphere_part == part)
+        h = np.asarray(inflation, dtype=float)[mine]
+        if not np.any(h >= 0):
+            return []
+        # a shape itself closer than the motion tolerance is a graze the loop does not settle (it goes aside)
+        top = max(float(h.max()), float(motion_floor))
+        # a rigorous lower bound of the shape's margin (cover, separating axes, the gap along the witnesses)
+        found = self.exact_at(config, clearance, occupancy, translate, voxel_size, parts=[part],
+                              horizon=2.0 * top + voxel_size, exact_within=2.0 * top + voxel_size)[0]
+        if not found["lower"] > top + CLEAR_MARGIN:
+            return []
+        self.cleared.setdefault(part, set()).add(int(pose))
+        return [int(s) for s in mine[h >= 0]]
 
     def describe(self) -> str:
         links = len({p.link for p in self.parts if p.segments is None})
@@ -210,8 +237,9 @@ class ArmBody(Body):
                      motion_floor: float = 0.0) -> int:
         part = int(self.sphere_part[sphere])
         h = np.asarray(inflation, dtype=float)
+        # witnessed up to the inflation (a lower bound would not show that the shape comes within it)
         exact = self.exact_at(config, clearance, occupancy, translate, voxel_size, parts=[part],
-                              horizon=float(h.max()))[0]["margin"]
+                              horizon=float(h.max()), exact_within=float(h.max()))[0]["margin"]
         if exact <= h[sphere]:
             return 0  # the shape itself comes within the inflation: the motion is to blame
         gaps, _ = self._sphere_gaps(self.centres(config)[:, 0, :], h + clearance + voxel_size, occupancy,
@@ -356,12 +384,15 @@ class ArmBody(Body):
 
     def exact_at(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
                  voxel_size: float, parts: list[int] | None = None, horizon: float = 0.0,
-                 windows: dict[int, tuple] | None = None) -> list[dict]:
-        """The exact margins of ``parts`` (default all) at one configuration: per part {part, margin, voxel,
-        point}, margin = the witness distance from the padded shape minus the clearance (<= 0: contact up to
-        FLOAT_TOL); only SOLID voxels within ``horizon`` metres beyond the clearance of its cover are looked at
-        (none: margin inf). ``windows``: per part (voxels, their corners, k-d tree) holding every voxel the
-        part's own window would (:meth:`_step_windows`; the same result: voxels farther are never kept)."""
+                 windows: dict[int, tuple] | None = None, exact_within: float = 0.0) -> list[dict]:
+        """The margins of ``parts`` (default all) at one configuration: per part {part, margin, voxel, point},
+        margin = the witness distance from the padded shape minus the clearance (<= 0: contact up to
+        FLOAT_TOL) wherever that is at most ``exact_within`` metres; a larger margin may be a lower bound of it
+        (from the cover and the separating axes; ``point`` None), which is all the contact search needs;
+        ``lower`` is a rigorous lower bound of the margin (also along the convex witnesses' directions). Only
+        SOLID voxels within ``horizon`` metres beyond the clearance of its cover are looked at (none: margin
+        inf). ``windows``: per part (voxels, their corners, k-d tree) holding every voxel the part's own window
+        would (:meth:`_step_windows`; the same result: voxels farther are never kept)."""
         frames = self._frames(config)
         reach = self.padding + clearance
         out = []
@@ -376,7 +407,8 @@ class ArmBody(Body):
                 lo_w, hi_w = (cw - pad[:, None]).min(axis=0), (cw + pad[:, None]).max(axis=0)
                 vox = solid_voxels_near(occupancy, translate, voxel_size, lo_w, hi_w)
                 lo, tree = translate + vox * voxel_size, None
-            best: dict[str, Any] = {"part": i, "margin": np.inf, "voxel": None, "point": None}
+            # lower: a bound below the part's true margin (voxels beyond the horizon are farther than it)
+            best: dict[str, Any] = {"part": i, "margin": np.inf, "voxel": None, "point": None, "lower": horizon}
             if len(vox):
                 # a lower bound per voxel from the cover (it contains the padded shape); only voxels some
                 # sphere comes near, nearest first, in batches until the bound passes the best witness
@@ -388,7 +420,7 @@ class ArmBody(Body):
                     # per shape a sharper lower bound (its bounding box); a witness only where it may touch
                     lb = np.maximum(lb_cover[keep], sat_gap(shape, T, lo[keep], lo[keep] + voxel_size))
                     m_lb = float(lb.min()) - reach
-                    if m_lb < best["margin"] and m_lb > 0:
+                    if m_lb < best["margin"] and m_lb > exact_within:
                         k = int(np.argmin(lb))
                         v = vox[keep[k]]
                         best.update(margin=m_lb, voxel=(int(v[0]), int(v[1]), int(v[2])), point=None,
@@ -397,7 +429,8 @@ class ArmBody(Body):
                     lb_sorted = np.sort(lb)
                     for a in range(0, len(order), 64):
                         sel = order[a:a + 64]
-                        if lb_sorted[a] > reach:  # the rest cannot touch: their lower bounds give their margin
+                        if lb_sorted[a] > reach + exact_within:  # the rest: their lower bounds give their margin
+                            best["lower"] = min(best["lower"], float(lb_sorted[a]) - reach)
                             if lb_sorted[a] - reach < best["margin"]:
                                 v = vox[order[a]]
                                 best.update(margin=float(lb_sorted[a]) - reach, point=None,
@@ -405,6 +438,12 @@ class ArmBody(Body):
                                             distance=float(lb_sorted[a]) - self.padding)
                             break
                         dist, ps, pb = shape_box_witness(shape, T, lo[sel], lo[sel] + voxel_size)
+                        rigid = lb_sorted[a:a + 64]
+                        if shape.kind != "mesh":  # convex: the gap along the witness direction bounds it too
+                            u = (pb - ps) / np.maximum(dist, 1e-300)[:, None]
+                            along = separation_along(shape, T, lo[sel], lo[sel] + voxel_size, u)
+                            rigid = np.maximum(rigid, np.where(dist > 0, along, -np.inf))
+                        best["lower"] = min(best["lower"], float(rigid.min()) - reach)
                         if shape.kind in ("box", "sphere"):
                             # where they overlap, the projections converge slowly (~1e-11 m short of 0 as the
                             # overlap begins): the separating axes decide it exactly, so the first contact is
@@ -423,10 +462,11 @@ class ArmBody(Body):
 
     def exact_margin(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
                      voxel_size: float, horizon: float) -> tuple[float, str, tuple[int, int, int]] | None:
-        found = self.exact_at(config, clearance, occupancy, translate, voxel_size, horizon=horizon)
+        found = self.exact_at(config, clearance, occupancy, translate, voxel_size, horizon=horizon,
+                              exact_within=horizon)
         best = min(found, key=lambda f: f["margin"])
-        if best["voxel"] is None or not np.isfinite(best["margin"]):
-            return None
+        if best["voxel"] is None or not np.isfinite(best["margin"]) or best["point"] is None:
+            return None  # nothing within the horizon (a lower bound beyond it says no more)
         return float(best["margin"]), self.parts[best["part"]].name, best["voxel"]
 
     def _step_windows(self, ca: np.ndarray, cb: np.ndarray, horizon: float, clearance: float, occ: np.ndarray,

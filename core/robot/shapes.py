@@ -223,6 +223,31 @@ def _mesh_witness(shape: ShapeLike, F: np.ndarray, lo: np.ndarray, hi: np.ndarra
     return ps, pb
 
 
+def separation_along(shape: ShapeLike, T: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                     u: np.ndarray) -> np.ndarray:
+    """(N,) metres: a lower bound of the distance between the solid convex shape (box, cylinder or sphere,
+    placed by ``T``) and each closed box [lo, hi] (N, 3): the gap along the unit direction u (N, 3) between
+    the shape's support and the box's, min over the box of u.y - max over the shape of u.x (a hyperplane
+    normal to u separates them by that much, for any u; along the witness direction it is the distance once
+    the witnesses have converged). Negative: no separation shown along u."""
+    lo, hi = _boxes(lo, hi)
+    F = shape_frame(shape, T)
+    R, c = F[:3, :3], F[:3, 3]
+    u = np.asarray(u, dtype=float).reshape(-1, 3)
+    ul = u @ R                                   # (N, 3) u in the shape frame
+    if shape.kind == "box":
+        reach = np.abs(ul) @ (0.5 * np.asarray(shape.size, dtype=float))
+    elif shape.kind == "cylinder":
+        rho, half_len = float(shape.size[0]), 0.5 * float(shape.size[1])
+        reach = half_len * np.abs(ul[:, 2]) + rho * np.hypot(ul[:, 0], ul[:, 1])
+    elif shape.kind == "sphere":
+        reach = float(shape.size[0]) * np.linalg.norm(ul, axis=1)
+    else:
+        raise ValueError(f"shape kind {shape.kind!r}: no support function (use box, cylinder or sphere)")
+    box_low = np.minimum(u * lo, u * hi).sum(axis=1)   # min over the box of u.y
+    return box_low - (u @ c + reach)
+
+
 def shape_box_witness(shape: ShapeLike, T: np.ndarray, lo: np.ndarray,
                       hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A closest pair between the shape (placed by ``T``) and each closed box, with its distance.
