@@ -131,7 +131,9 @@ class BmcBackend(Backend):
             path = self._path
             # a wider path than this model needs is still exact (no subexpression overflows)
             if path is None or path.key != key or path.width < width:
+                last = None if path is None else path.last_depth
                 path = self._path = Path(key, Environment(), width + 2)  # room for later checks
+                path.last_depth = last  # only a guess (the order of the queries): kept across transition parts
             path.checks += 1
             # pySMT 0.9.6 reads the global environment inside its own calls (FNode.get_type,
             # substitute and simplify, Solver.add_assertion, get_value): terms and solvers are

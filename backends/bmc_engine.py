@@ -40,6 +40,10 @@ from voxcegar.core.result import BackendError, CheckResult, ProgressFn, Proof, T
 from .bmc_translate import Translator
 
 
+#: steps unrolled past the depth a query needs (at least; an eighth of it on long paths)
+_AHEAD = 64
+
+
 class _Stop(Exception):
     """Internal: the time budget ran out."""
 
@@ -102,6 +106,7 @@ class Engine:
         self.scoped: list[Any] = []
         self.pushed = False
         self.last_range: tuple[int, int] | None = None  # the depths of the last base query
+        self.last_sat = False  # and its answer
         # step solver: the simple path u_0..u_k, its inputs, "bad at u_j" flags and terms
         self.step: Any = None
         self.us: list[dict[str, Any]] = []
@@ -254,40 +259,31 @@ class Engine:
     def _loop(self, diameter: int | None) -> CheckResult:
         max_depth = self.b.opts["max_depth"]
         doubling = self.b.opts["search"] == "doubling"
+        cap = max_depth if diameter is None else min(max_depth, diameter)
         checked = -1      # no counterexample of depth <= checked
         next_step = 0     # next k for the induction step case
-        # doubling: first the depths below the last check's counterexample (one query, usually UNSAT), then
-        # that depth alone, then doubling on; a shortest counterexample either way
-        guesses = [] if not doubling or self.path.last_depth is None else \
-            [g for g in (self.path.last_depth - 1, self.path.last_depth) if g >= 0]
+        # doubling: the depths below the last check's counterexample first (one query, usually UNSAT), then
+        # galloping up from there (widths 1, 2, 4, ...: the next hit is mostly a few steps deeper, and a
+        # query's cost grows with the path it needs); with no last depth that is the plain doubling 0, 1..2,
+        # 3..6, ... Every depth below the answer is refuted either way, so the counterexample is a shortest one
+        guess = self.path.last_depth if doubling else None
+        width = 1
         try:
             while True:
-                hi = checked + 1
-                if doubling and checked >= 0:
-                    hi = 2 * checked + 2
-                while guesses and guesses[0] <= checked:
-                    guesses.pop(0)
-                if guesses:
-                    hi = guesses.pop(0)
-                hi = min(hi, max_depth)
-                if diameter is not None:
-                    hi = min(hi, diameter)
-                hi = max(hi, checked + 1)
+                first = guess is not None and checked < 0 and guess >= 1
+                if first:
+                    hi = guess - 1  # type: ignore[operator]  # guess is not None here
+                elif doubling:
+                    hi = checked + width
+                else:
+                    hi = checked + 1
+                hi = max(min(hi, cap), checked + 1)
                 self._unroll(hi)
                 if self._base_range(checked + 1, hi):
-                    lo = checked + 1
-                    while lo < hi:  # shortest: the least depth in lo..hi with a counterexample
-                        mid = (lo + hi) // 2
-                        if self._base_range(lo, mid):
-                            hi = mid
-                        else:
-                            lo = mid + 1
-                            self.stats["depth"] = mid
-                    if self.last_range != (hi, hi):
-                        if not self._base_range(hi, hi):
-                            raise BackendError("bmc: solver answers are inconsistent")
-                    return self._counterexample(hi)
+                    return self._counterexample(self._least(checked + 1, hi, down=first))
                 checked = hi
+                if doubling and not first:
+                    width *= 2
                 self.stats["depth"] = checked
                 if self.progress is not None:
                     self.progress({"depth": checked, "solver_calls": self.stats["solver_calls"],
@@ -309,14 +305,39 @@ class Engine:
             return self._unknown(f"timeout after {self.timeout:g} s with no counterexample up to depth "
                                  f"{d} and no proof", d)
 
+    def _least(self, lo: int, hi: int, *, down: bool) -> int:
+        """The least depth in lo..hi with a counterexample (there is one; none below lo), the solver's model
+        at that depth. ``down``: the hit is expected near ``hi`` (below the last check's), so first gallop
+        down from it (lo..hi-1, lo..hi-3, lo..hi-7, ...), then bisect."""
+        step = 1
+        while down and hi - step >= lo:
+            if not self._base_range(lo, hi - step):
+                lo = hi - step + 1
+                self.stats["depth"] = lo - 1
+                break
+            hi -= step
+            step *= 2
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if self._base_range(lo, mid):
+                hi = mid
+            else:
+                lo = mid + 1
+                self.stats["depth"] = mid
+        if self.last_range != (hi, hi) or not self.last_sat:
+            if not self._base_range(hi, hi):
+                raise BackendError("bmc: solver answers are inconsistent")
+        return hi
+
     def _unroll(self, depth: int) -> None:
         """Extend the base path to s_0..s_depth (with a link literal per state)."""
         if len(self.path.states) <= depth:
             # the path lives below this check's scope: pop, extend (in chunks, for the next
             # checks too), push and restore the scope
-            cap = self.diameter if self.diameter is not None else self.b.opts["max_depth"]
-            # grow geometrically: each extension pops and re-pushes this check's scope (z3: 0.1 s a push)
-            target = max(depth, min(cap, 2 * (len(self.path.states) - 1) + 32))
+            cap = self.b.opts["max_depth"] if self.diameter is None else min(self.diameter, self.b.opts["max_depth"])
+            # a little beyond the depth asked (each extension pops and re-pushes this check's scope, tens of ms
+            # on z3), but not far: every query, SAT ones most, costs more with every step on the path
+            target = max(depth, min(cap, depth + max(_AHEAD, depth // 8)))
             self.base.pop()
             self.pushed = False
             while len(self.path.states) <= target:
@@ -348,10 +369,12 @@ class Engine:
         m = self.mgr
         self.last_range = (lo, hi)
         if lo == hi:
-            return self._solve(self.base, [self.links[lo]], "base")
-        sel = m.FreshSymbol(template=f"range{self.tag}_{lo}_{hi}_%d")
-        self._scoped(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
-        return self._solve(self.base, [sel], "base")
+            self.last_sat = self._solve(self.base, [self.links[lo]], "base")
+        else:
+            sel = m.FreshSymbol(template=f"range{self.tag}_{lo}_{hi}_%d")
+            self._scoped(m.Implies(sel, m.Or(self.links[lo:hi + 1])))
+            self.last_sat = self._solve(self.base, [sel], "base")
+        return self.last_sat
 
     def _step_due(self, k: int, diameter: int | None) -> bool:
         """Interleave: k = 0 always; later step cases while they cost at most a share of the base case."""

@@ -423,3 +423,32 @@ def test_checks_on_one_path_stay_shortest_whatever_the_last_depth():
         else:
             assert res.proof is not None
     assert bmc._path is not None and bmc._path.checks == 8   # one path served every check
+
+
+def test_a_new_transition_part_keeps_the_last_depth_only_as_a_guess():
+    """The refinement loop's motion refinement changes the transition part (a new path), and the hit moves
+    little: the new path starts its search at the last counterexample's depth, galloping down or up from
+    it, and the answers are still the explicit backend's (shortest, or the proof)."""
+    p, k = Var("p"), Var("k")
+
+    def walk(jump: int, bad: set[int]) -> Model:
+        hit = Or(tuple(And((p.eq(b), k.eq(1))) for b in sorted(bad))) if bad else Const(False)
+        return Model("walk", {"p": IntType(0, 60)}, inputs={"k": IntType(0, 1)}, init={"p": (Const(0),)},
+                     next={"p": (Ite(p.lt(60), p + 1, p), Ite(p.lt(60 - jump), p + jump, p))},
+                     invariants={"ok": Not(hit)}).validate()
+
+    bmc = BmcBackend(search="doubling")
+    last = None
+    for jump, bad in ((2, {40}), (3, {40}), (3, {41}), (4, {41}), (5, {2, 57}), (2, {57}), (3, {59}), (4, set()),
+                      (2, {1}), (3, {0}), (2, {58})):
+        m = walk(jump, bad)
+        ref, res = ExplicitBackend().check(m), bmc.check(m)
+        assert res.verdict is ref.verdict, (jump, bad)
+        assert bmc._path is not None and bmc._path.checks == 1 or res.stats["path_reused"]
+        if ref.verdict is Verdict.UNSAFE:
+            assert res.trace.length == ref.trace.length, (jump, bad)
+            assert replay(m, res.trace).length == ref.trace.length
+            last = res.trace.length - 1
+        else:
+            assert res.proof is not None
+        assert bmc._path.last_depth == last
