@@ -42,6 +42,9 @@ from .bmc_translate import Translator
 
 #: steps unrolled past the depth a query needs (at least; an eighth of it on long paths)
 _AHEAD = 64
+#: with z3, the path's steps are substituted into a z3 template and models are read through z3's own API; off,
+#: z3 takes the route of every other solver (the tests check both)
+Z3_DIRECT = True
 
 
 class _Stop(Exception):
@@ -69,6 +72,9 @@ class Path:
         # the depth of the last counterexample on this path: the next check asks there first (refinement
         # mostly moves the first hit no earlier), a guess that orders the queries and proves nothing
         self.last_depth: int | None = None
+        # z3 only: one step of the path as a z3 term over template symbols, and those symbols (Engine._z3_step)
+        self.template: Any = None
+        self.z3_symbols: dict[Any, Any] = {}  # z3 only: pySMT symbol -> its z3 term, for reading models
 
 
 class Engine:
@@ -340,19 +346,59 @@ class Engine:
             target = max(depth, min(cap, depth + max(_AHEAD, depth // 8)))
             self.base.pop()
             self.pushed = False
+            template = self._z3_step() if self._z3_direct() else None
             while len(self.path.states) <= target:
                 k = len(self.path.states) - 1
                 i_k = self.tr.frame(f"i{k}", self.path_ivars)
                 s_n = self.tr.frame(f"s{k + 1}", self.svars)
-                for f in self._trans(self.path.states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
-                    self.base.add_assertion(f)
+                if template is None:
+                    for f in self._trans(self.path.states[k], i_k, s_n) + self.tr.domain(i_k) + self.tr.domain(s_n):
+                        self.base.add_assertion(f)
+                else:
+                    self._z3_add_step(template, self.path.states[k], i_k, s_n)
                 self.path.inputs.append(i_k)
                 self.path.states.append(s_n)
-                self.base.add_assertion(self._link(k + 1))
+                if template is None:
+                    self.base.add_assertion(self._link(k + 1))
             self.base.push()
             self.pushed = True
             for f in self.scoped:
                 self.base.add_assertion(f)
+
+    def _z3_direct(self) -> bool:
+        return Z3_DIRECT and self.b.opts["solver"] == "z3"
+
+    def _z3_step(self) -> Any:
+        """z3 only: one step of the path (transition, domains of its input and target, the target's link) as a
+        z3 term over template symbols, built once per path; each step substitutes its own symbols in z3.
+
+        The same formulas as the generic route (``_trans``, ``domain``, ``_link``), translated once instead of
+        once per step (the translation and pySMT's conversion were about 2 ms a step, the substitution is
+        tens of microseconds)."""
+        if self.path.template is None:
+            import z3
+            conv = self.base.converter.convert
+            s, i, n = (self.tr.frame(t, names) for t, names in
+                       (("tmpl_s", self.svars), ("tmpl_i", self.path_ivars), ("tmpl_n", self.svars)))
+            link = self.mgr.Symbol("tmpl_link")
+            fs = self._trans(s, i, n) + self.tr.domain(i) + self.tr.domain(n)
+            fs.append(self.mgr.Implies(link, self._same(self.star_s, n)))
+            body = z3.And([conv(f) for f in fs])
+            holes = [conv(x) for x in [*s.values(), *i.values(), *n.values(), link]]
+            self.path.template = (body, holes)
+        return self.path.template
+
+    def _z3_add_step(self, template: Any, s: dict[str, Any], i: dict[str, Any], n: dict[str, Any]) -> None:
+        """The step s -(i)-> n and the link of n, by substitution into the z3 template, straight to z3."""
+        import z3
+        body, holes = template
+        conv = self.base.converter.convert
+        link = self.mgr.Symbol(f"link_{len(self.path.links)}")
+        self.path.links.append(link)
+        syms = [*(s[v] for v in self.svars), *(i[v] for v in self.path_ivars), *(n[v] for v in self.svars), link]
+        if self.base.pending_pop:  # pySMT's lazy pop (never pending here: the assumptions are literals)
+            self.base.pop()
+        self.base.z3.add(z3.substitute(body, *zip(holes, (conv(x) for x in syms), strict=True)))
 
     def _link(self, k: int) -> Any:
         """The implication l_k -> S* = s_k (l_k appended to the path's links)."""
@@ -430,7 +476,12 @@ class Engine:
             # z3's own model, not pySMT's: pySMT converts every value back into a formula (a quarter of
             # a check's time on a 500-step counterexample)
             import z3
-            z = self.zmodel.eval(self.base.converter.convert(sym), model_completion=True)
+            t = self.path.z3_symbols.get(sym)
+            if t is None:  # pySMT's conversion walks the term each time (most of the reading): symbols once
+                t = self.base.converter.convert(sym)
+                if sym.is_symbol():
+                    self.path.z3_symbols[sym] = t
+            z = self.zmodel.eval(t, model_completion=True)
             if z3.is_bool(z):
                 return int(z3.is_true(z))
             x = z.as_long()
@@ -442,9 +493,9 @@ class Engine:
         return x - (1 << w) if x >= (1 << (w - 1)) else x
 
     def _counterexample(self, k: int) -> CheckResult:
-        solver, states, inputs, star_i = self.base, self.path.states, self.path.inputs, self.star_i
+        states, inputs, star_i = self.path.states, self.path.inputs, self.star_i
         # z3's per-value get_value rebuilds the model each time: read from one model instead
-        self.zmodel = solver.z3.model() if self.b.opts["solver"] == "z3" else None
+        self.zmodel = self.base.z3.model() if self._z3_direct() else None
         steps = []
         for t in range(k + 1):
             row = {v: self._value(states[t][v]) for v in self.svars}

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 from corpus import CORPUS, counter_safe, modular_safe  # noqa: E402
+from voxcegar.backends import bmc_engine  # noqa: E402
 from voxcegar.backends.bmc import BmcBackend, Translator, installed_solvers, model_width  # noqa: E402
 from voxcegar.backends.explicit import ExplicitBackend  # noqa: E402
 from voxcegar.core.model import (And, Binary, BoolType, Case, Const, EnumType, Ite, IntType,  # noqa: E402
@@ -178,6 +179,24 @@ def test_threshold_is_the_reachability_diameter():
 def test_counter_safe_is_one_inductive():
     res = BmcBackend(threshold=False).check(counter_safe())
     assert (res.verdict, res.proof, res.stats["k"]) == (Verdict.SAFE, Proof.K_INDUCTION, 1)
+
+
+@pytest.mark.parametrize("name,build,verdict,length", CORPUS, ids=[c[0] for c in CORPUS])
+def test_corpus_without_the_z3_shortcuts(monkeypatch, name, build, verdict, length):  # noqa: ARG001  (CORPUS rows)
+    """z3 through pySMT only, as every other solver: the path's steps translated one by one, models read
+    with get_value (the z3 template and the batched model reading are off)."""
+    monkeypatch.setattr(bmc_engine, "Z3_DIRECT", False)
+    model = build().validate()
+    backend = BmcBackend()
+    for _ in range(2):  # the second check on the kept path
+        res = backend.check(model, timeout=60)
+        assert res.verdict is verdict, res.reason
+        if verdict is Verdict.UNSAFE:
+            assert res.trace.length == length
+            assert replay(model, res.trace).length == length
+            names = set(model.state) | set(model.inputs)
+            assert all(set(step) == names for step in res.trace.steps)
+    assert res.stats["path_reused"]
 
 
 @pytest.mark.parametrize("max_depth", range(0, 12))
