@@ -471,3 +471,26 @@ def test_a_new_transition_part_keeps_the_last_depth_only_as_a_guess():
         else:
             assert res.proof is not None
         assert bmc._path.last_depth == last
+
+
+def test_a_proof_after_a_counterexample_has_the_fresh_backends_kind():
+    """Checks on one kept path that start from the last counterexample's depth (also when it is the threshold
+    itself) give a SAFE answer the proof kind and k of a backend without a last depth."""
+    pose = Var("pose")
+
+    def skip(bad: set[int]) -> Model:  # poses 11..49 are skipped (10 -> 50): D = 20
+        inv = And(tuple(pose.ne(b) for b in sorted(bad))) if bad else Const(True)
+        return Model("skip", {"pose": IntType(0, 59)}, init={"pose": (Const(0),)},
+                     next={"pose": (Case(((pose.eq(10), Const(50)), (pose.eq(59), Const(59))), pose + 1),)},
+                     invariants={"inv": inv}).validate()
+
+    kept = BmcBackend()
+    for bad in ({5}, {30}, {5}, set(), {59}, set(), {59}, {30}, {7}, {10}, set()):
+        m = skip(bad)
+        ref, res = BmcBackend().check(m), kept.check(m)
+        assert res.verdict is ref.verdict is ExplicitBackend().check(m).verdict, bad
+        if ref.verdict is Verdict.UNSAFE:
+            assert res.trace.length == ref.trace.length, bad
+        else:
+            assert (res.proof, res.stats["k"]) == (ref.proof, ref.stats["k"]), bad
+    assert kept._path is not None and kept._path.checks == 11
