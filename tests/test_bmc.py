@@ -153,15 +153,20 @@ def test_lookup_out_of_range_gives_the_default():
 def test_corpus_under_every_engine_setting(opts, name, build, verdict, length):  # noqa: ARG001  (CORPUS rows)
     model = build().validate()
     res = BmcBackend(**opts).check(model, timeout=60)
+    _assert_corpus_answer(model, res, verdict, length)
+    if verdict is not Verdict.UNSAFE:
+        assert res.proof in (Proof.K_INDUCTION, Proof.THRESHOLD)
+        assert isinstance(res.stats["k"], int)
+
+
+def _assert_corpus_answer(model, res, verdict, length) -> None:
+    """The corpus's verdict; a counterexample of its length that replays and names every variable each step."""
     assert res.verdict is verdict, res.reason
     if verdict is Verdict.UNSAFE:
         assert res.trace.length == length
         assert replay(model, res.trace).length == length
         names = set(model.state) | set(model.inputs)
         assert all(set(step) == names for step in res.trace.steps)
-    else:
-        assert res.proof in (Proof.K_INDUCTION, Proof.THRESHOLD)
-        assert isinstance(res.stats["k"], int)
 
 
 def test_simple_path_k_induction_proves_modular_safe_at_eight():
@@ -190,12 +195,7 @@ def test_corpus_without_the_z3_shortcuts(monkeypatch, name, build, verdict, leng
     backend = BmcBackend()
     for _ in range(2):  # the second check on the kept path
         res = backend.check(model, timeout=60)
-        assert res.verdict is verdict, res.reason
-        if verdict is Verdict.UNSAFE:
-            assert res.trace.length == length
-            assert replay(model, res.trace).length == length
-            names = set(model.state) | set(model.inputs)
-            assert all(set(step) == names for step in res.trace.steps)
+        _assert_corpus_answer(model, res, verdict, length)
     assert res.stats["path_reused"]
 
 
