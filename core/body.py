@@ -99,12 +99,13 @@ class Body:
         return []
 
     def exact_margin(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                     voxel_size: float, horizon: float) -> tuple[float, str, tuple[int, int, int]] | None:
+                     voxel_size: float, horizon: float,
+                     sphere: int | None = None) -> tuple[float, str, tuple[int, int, int]] | None:
         """Where the exact shape is at ``config`` when its spheres are not it: (margin beyond the clearance,
-        metres, the part, the voxel) if the shape is within ``horizon`` metres beyond the clearance
-        of a SOLID voxel; None for a body whose spheres are its exact shape (the gripper), or when nothing is
-        that near."""
-        del config, clearance, occupancy, translate, voxel_size, horizon
+        metres, the part, the voxel) if the shape (only ``sphere``'s part, if given) is within ``horizon``
+        metres beyond the clearance of a SOLID voxel; None for a body whose spheres are its exact shape (the
+        gripper), or when nothing is that near."""
+        del config, clearance, occupancy, translate, voxel_size, horizon, sphere
         return None
 
     def inflation(self, configs: np.ndarray, edges: Sequence[tuple[int, int]], n_poses: int,

@@ -551,7 +551,7 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
         seg = graph.segment_names[int(graph.segment_of[p])]
         # the bound along the steps is the cover's (an arm's is below the shape's): say where the shape itself is
         shape = body.exact_margin(cfg[p], stencil.clearance, g.occupancy, g.translate, g.voxel_size,
-                                  max(tolerance, g.voxel_size))
+                                  max(tolerance, g.voxel_size), sphere=cex.sphere)  # the hit sphere's part
         at = "" if shape is None else (f"; at the pose itself {shape[1]!r} is {shape[0] * 1000:.4g} mm from "
                                        f"Max-res voxel {list(shape[2])}")
         return NearMiss(f"within {max(focus_gap, 0.0) * 1000:.4g} mm of contact near pose {p} of segment {seg!r} "

@@ -461,8 +461,10 @@ class ArmBody(Body):
         return out
 
     def exact_margin(self, config: np.ndarray, clearance: float, occupancy: np.ndarray, translate: np.ndarray,
-                     voxel_size: float, horizon: float) -> tuple[float, str, tuple[int, int, int]] | None:
-        found = self.exact_at(config, clearance, occupancy, translate, voxel_size, horizon=horizon,
+                     voxel_size: float, horizon: float,
+                     sphere: int | None = None) -> tuple[float, str, tuple[int, int, int]] | None:
+        parts = None if sphere is None else [int(self.sphere_part[min(sphere, self.n_spheres - 1)])]
+        found = self.exact_at(config, clearance, occupancy, translate, voxel_size, parts=parts, horizon=horizon,
                               exact_within=horizon)
         best = min(found, key=lambda f: f["margin"])
         if best["voxel"] is None or not np.isfinite(best["margin"]) or best["point"] is None:
