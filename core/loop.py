@@ -348,7 +348,7 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
         # a SOLID Max voxel is hit, but the exact robot does not touch it: refine its cover, or the motion
         g = problem.grid
         if rows or not stencil.loose_rows(np.array([cex.pose]), g.occupancy):
-            h = stencil.rho[:, cex.pose] * stencil.voxel_size - np.asarray(stencil.radii) - stencil.clearance
+            h = _inflation_at(stencil, cex.pose)
             split = body.refine_cover(graph.configs[cex.pose], cex.sphere, h, stencil.clearance, g.occupancy,
                                       g.translate, g.voxel_size, motion_floor=motion_tolerance)
             if split:
@@ -365,10 +365,10 @@ def run(problem: Problem, backend: Backend, refiner: Refiner, encoding: Encoding
             # before it goes aside: the part's exact shape, grown by its inflation, may be shown clear at the
             # pose (the cover is what comes near); then its spheres touch nothing there. One pose per check, so
             # only where the cover and the motion are spent, not as the first choice
-            h = stencil.rho[:, cex.pose] * stencil.voxel_size - np.asarray(stencil.radii) - stencil.clearance
             g = problem.grid
-            dropped = body.clear_at(cex.pose, graph.configs[cex.pose], cex.sphere, h, stencil.clearance,
-                                    g.occupancy, g.translate, g.voxel_size, motion_floor=motion_tolerance)
+            dropped = body.clear_at(cex.pose, graph.configs[cex.pose], cex.sphere, _inflation_at(stencil, cex.pose),
+                                    stencil.clearance, g.occupancy, g.translate, g.voxel_size,
+                                    motion_floor=motion_tolerance)
             if dropped:
                 stencil.drop_rows(dropped, cex.pose)
                 it.motion.append({"kind": "clear", "pose": cex.pose, "part": body.owners[dropped[0]],
@@ -578,6 +578,11 @@ def _refine_motion(problem: Problem, body: Body, graph: PoseGraph, stencil: Sten
         return envelope
     more = stencil.envelope(np.array(new), occupancy=occ)
     return union_rows(envelope, more, g.resolution)
+
+
+def _inflation_at(stencil: Stencil, pose: int) -> np.ndarray:
+    """(S,) metres: each sphere's inflation at ``pose`` as its row holds it (negative: absent there)."""
+    return stencil.rho[:, pose] * stencil.voxel_size - np.asarray(stencil.radii) - stencil.clearance
 
 
 def _half_bound(body: Body, ca: np.ndarray, cb: np.ndarray) -> float:

@@ -347,7 +347,7 @@ class TouchedRows:
         st = self._stencil()
         new = a.log[self._log:]
         self._log = len(a.log)
-        kids = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
+        kids = _KIDS
         # the pairs held drop those whose leaf split; the children's pairs collect apart, one chunk (sph, pose,
         # lo, side) per resolution (a child may split in the same batch, at the next resolution: only the last
         # chunk holds leaves of that side), so the held pairs are copied once, at the end; the order they come

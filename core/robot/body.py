@@ -45,17 +45,12 @@ CLEAR_MARGIN = 1e-9
 MOTION_FIRST = 4.0
 
 
-def sat_gap(shape: Shape, T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(N,) metres: a lower bound of the distance from the shape (placed by link frame ``T``) to each closed box
-    [lo, hi] (N, 3): the largest separation along the 15 separating axes of the shape's oriented bounding box
-    and the box (a gap along any unit axis is at most the distance). Spheres: centre distance minus radius."""
-    return np.maximum(0.0, sat_separation(shape, T, lo, hi))
-
-
 def sat_separation(shape: Shape, T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(N,) metres: :func:`sat_gap` before it is clamped at 0. For a box or a sphere shape, <= 0 means the shape
-    meets the box: two boxes without a separating axis among these 15 overlap (the separating axis theorem),
-    a sphere whose centre is within its radius of the box meets it."""
+    """(N,) metres: the largest separation along the 15 separating axes of the shape's oriented bounding box
+    (placed by link frame ``T``) and each closed box [lo, hi] (N, 3); spheres: centre distance minus radius.
+    Where positive it is a lower bound of the distance (a gap along any unit axis is at most the distance). For a
+    box or a sphere shape, <= 0 means the shape meets the box: two boxes without a separating axis among these
+    15 overlap (the separating axis theorem), a sphere whose centre is within its radius of the box meets it."""
     F = T @ shape.origin
     R, c = F[:3, :3], F[:3, 3]
     mid, half_b = 0.5 * (lo + hi), 0.5 * (hi - lo)
@@ -418,15 +413,16 @@ class ArmBody(Body):
                 keep = np.flatnonzero(lb_cover <= reach + horizon)
                 for shape in p.shapes if len(keep) else []:
                     # per shape a sharper lower bound (its bounding box); a witness only where it may touch
-                    lb = np.maximum(lb_cover[keep], sat_gap(shape, T, lo[keep], lo[keep] + voxel_size))
+                    sep = sat_separation(shape, T, lo[keep], lo[keep] + voxel_size)
+                    lb = np.maximum(lb_cover[keep], np.maximum(0.0, sep))    # the separation, where positive
                     m_lb = float(lb.min()) - reach
                     if m_lb < best["margin"] and m_lb > exact_within:
                         k = int(np.argmin(lb))
                         v = vox[keep[k]]
                         best.update(margin=m_lb, voxel=(int(v[0]), int(v[1]), int(v[2])), point=None,
                                     distance=float(lb[k]) - self.padding)
-                    order = keep[np.argsort(lb, kind="stable")]
-                    lb_sorted = np.sort(lb)
+                    rank = np.argsort(lb, kind="stable")
+                    order, lb_sorted, sep_sorted = keep[rank], lb[rank], sep[rank]
                     for a in range(0, len(order), 64):
                         sel = order[a:a + 64]
                         if lb_sorted[a] > reach + exact_within:  # the rest: their lower bounds give their margin
@@ -448,7 +444,7 @@ class ArmBody(Body):
                             # where they overlap, the projections converge slowly (~1e-11 m short of 0 as the
                             # overlap begins): the separating axes decide it exactly, so the first contact is
                             # not shown late
-                            dist = np.where(sat_separation(shape, T, lo[sel], lo[sel] + voxel_size) <= 0.0, 0.0, dist)
+                            dist = np.where(sep_sorted[a:a + 64] <= 0.0, 0.0, dist)
                         k = int(np.argmin(dist))
                         m = float(dist[k]) - reach
                         if dist[k] <= contact_reach(reach):
