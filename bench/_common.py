@@ -32,6 +32,17 @@ def line(row: dict, cols: list[str], headers: list[str]) -> str:
 Series = tuple[dict, list[tuple[int, int]]]
 
 
+def write_csv(path: Path, rows: Iterable[dict], fields: list[str]) -> Path:
+    """Write ``rows`` (keys beyond ``fields`` ignored) to CSV ``path``, its folder made first; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
 def run_series(series: Iterable[Series], one: Callable[[dict, int, int], dict],
                stop: Callable[[dict], str | None], out_path: Path, fields: list[str],
                cols: list[str], headers: list[str], title: str) -> list[dict]:

@@ -14,7 +14,6 @@ UNSAFE without contact, an unreal contact report or a disagreement.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import tempfile
 import time
@@ -25,6 +24,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import oracle as O  # noqa: E402
+from _common import write_csv  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 COLS = ["scene", "kind_env", "tags", "max", "base", "backend", "refine", "mode", "code", "verdict", "kind",
         "margin", "contact", "exact", "target", "clearance", "clearance_echo", "seconds", "reason", "problems",
@@ -70,13 +70,8 @@ def main(argv=None) -> int:
         print(f"  UNKNOWN x{v}: {k}")
     by_backend = Counter((r["backend"], r["refine"], r["kind"]) for r in rows)
     print("  per backend/strategy: " + ", ".join(f"{b}/{r} {k}={n}" for (b, r, k), n in sorted(by_backend.items())))
-    out = Path(a.csv)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLS, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({**r, "problems": " | ".join(r["problems"]), "fields": " | ".join(r.get("fields", []))})
+    out = write_csv(Path(a.csv), ({**r, "problems": " | ".join(r["problems"]),
+                                   "fields": " | ".join(r.get("fields", []))} for r in rows), COLS)
     print(f"wrote {out}")
     bad = (s["unsound (SAFE with contact)"] + s["UNSAFE without contact"] + s["UNSAFE with an unreal contact report"]
            + s["scenes where backends disagree (SAFE vs UNSAFE)"])

@@ -26,7 +26,6 @@ Prints the table and the failing scenes, writes one CSV row per run. Exit 1 on a
 from __future__ import annotations
 
 import argparse
-import csv
 import multiprocessing as mp
 import sys
 import tempfile
@@ -42,6 +41,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import bt_random  # noqa: E402
+from _common import write_csv  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 BACKENDS = ("explicit", "nusmv", "bmc")
 SHORTEST = ("explicit", "nusmv")
@@ -591,13 +591,8 @@ def main(argv=None) -> int:
     print(f"  scenes agreeing everywhere: {agree}/{n}; with a discrepancy: {len(bad_scenes)}")
     for s, probs in bad_scenes.items():
         print(f"  scene {s}: {probs[0].splitlines()[-1]}" + (f" (+{len(probs) - 1})" if len(probs) > 1 else ""))
-    out = Path(a.csv)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLS, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({**r, "problems": " | ".join(p.splitlines()[-1] for p in r.get("problems", []))})
+    out = write_csv(Path(a.csv), ({**r, "problems": " | ".join(p.splitlines()[-1] for p in r.get("problems", []))}
+                                  for r in rows), COLS)
     print(f"wrote {out}")
     return 1 if bad_scenes else 0
 
